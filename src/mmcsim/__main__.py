@@ -1,0 +1,5 @@
+"""Allow ``python -m mmcsim``."""
+
+from mmcsim.cli import main
+
+raise SystemExit(main())

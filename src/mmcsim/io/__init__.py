@@ -1,0 +1,1 @@
+"""mmcsim.io package."""

@@ -1,0 +1,1 @@
+"""mmcsim.plant package."""

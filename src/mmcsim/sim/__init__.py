@@ -1,0 +1,1 @@
+"""mmcsim.sim package."""
