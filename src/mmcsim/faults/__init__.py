@@ -1,1 +1,92 @@
-"""mmcsim.faults package."""
+"""Grid voltage faults: Bollen sags A-G, sequence-phasor sags, internal singular sags, schedules.
+
+See ``docs/faults.md``. Submodules:
+
+- :mod:`mmcsim.faults.sags` -- the sag definitions (frozen, validated dataclasses);
+- :mod:`mmcsim.faults.schedule` -- :class:`GridSchedule` and the numba-compiled readers the
+  simulation engine uses.
+"""
+
+from mmcsim.faults.sags import (
+    INTERNAL_FACTOR_PU,
+    NAMED_SAGS,
+    PAPER_T_CLEAR,
+    PAPER_T_START,
+    SAG_TYPES,
+    SINGULAR_TYPES,
+    Z_ARM_PU,
+    Z_EQ_PU,
+    Z_S_PU,
+    BalancedPreFault,
+    BollenSag,
+    InternalSingularSag,
+    Sag,
+    SequenceSag,
+    ac_grid_singular,
+    ac_singular_c,
+    ac_singular_d,
+    ac_singular_e,
+    ac_singular_f,
+    ac_singular_g,
+    bollen_phase_voltages,
+    internal_singular,
+    internal_singular_c,
+    internal_singular_d,
+    internal_singular_e,
+    internal_singular_f,
+    internal_singular_g,
+    phase_rotation,
+    singular_sag_table,
+)
+from mmcsim.faults.schedule import (
+    FRT_COLUMNS,
+    OMEGA_NOMINAL,
+    U_BASE_PHASE,
+    VOLTAGE_COLUMNS,
+    GridSchedule,
+    frt_current_at,
+    grid_sequence_at,
+    grid_voltage_abc,
+    segment_index,
+)
+
+__all__ = [
+    "INTERNAL_FACTOR_PU",
+    "NAMED_SAGS",
+    "PAPER_T_CLEAR",
+    "PAPER_T_START",
+    "SAG_TYPES",
+    "SINGULAR_TYPES",
+    "Z_ARM_PU",
+    "Z_EQ_PU",
+    "Z_S_PU",
+    "BalancedPreFault",
+    "BollenSag",
+    "InternalSingularSag",
+    "Sag",
+    "SequenceSag",
+    "ac_grid_singular",
+    "ac_singular_c",
+    "ac_singular_d",
+    "ac_singular_e",
+    "ac_singular_f",
+    "ac_singular_g",
+    "bollen_phase_voltages",
+    "internal_singular",
+    "internal_singular_c",
+    "internal_singular_d",
+    "internal_singular_e",
+    "internal_singular_f",
+    "internal_singular_g",
+    "phase_rotation",
+    "singular_sag_table",
+    "FRT_COLUMNS",
+    "OMEGA_NOMINAL",
+    "U_BASE_PHASE",
+    "VOLTAGE_COLUMNS",
+    "GridSchedule",
+    "frt_current_at",
+    "grid_sequence_at",
+    "grid_voltage_abc",
+    "segment_index",
+]
