@@ -1,0 +1,177 @@
+r"""DC differential zero-sequence voltage :math:`U_{diff}^{0DC}`: estimate, bound and PI.
+
+Sign and scale follow from the identity's own term (``docs/theory.md``, eq:Udiff_0DC):
+:math:`U_{diff}^{0DC}` adds :math:`-2 U_{diff}^{0DC} I_{sum}^{kDC}` to :math:`P_{u\to l}^k`, so
+summing over the phases, a zero-sequence vertical power :math:`\sum_k P^k` is delivered by
+
+.. math:: U_{diff}^{0DC} = -\frac{\sum_k P^k}{2 \sum_k I_{sum}^{kDC}}
+
+(the paper prints :math:`\sum_k P^k / (3 I_{sum}^{0DC})`, whose sign and factor do not follow
+from the identity). All functions are ``@njit(cache=True)`` kernels taking floats and float64
+arrays, so the controller can call them from compiled code.
+
+Recommended signal flow (each control step): solve the AC references with the present
+:math:`U_{diff}^{0DC}` (:func:`mmcsim.refcalc.vertical.ac_additive_reference`), compute the
+undelivered power vector (:func:`mmcsim.refcalc.vertical.undelivered_power`), take
+``e = udiff0_estimate(res, I_dc, I_dc_min)`` (the extra :math:`U_{diff}^{0DC}` that would deliver
+its zero-sequence part) and ``U0dc = pi_step(state, 0.25, 12.0, Ts, e, -U0max, U0max)``. In
+steady state the integrator stops only when the zero-sequence undelivered power is zero, i.e.
+:math:`U_{diff}^{0DC}` delivers the part the AC currents cannot.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+#: Paper gains of the U_diff^0DC PI: k_p (dimensionless, V/V) and k_i (1/s).
+KP_PAPER = 0.25
+KI_PAPER = 12.0
+
+_SQRT2 = math.sqrt(2.0)
+_C120 = -0.5
+_S120 = math.sqrt(3.0) / 2.0
+
+
+@njit(cache=True)
+def udiff0_estimate(P, I_dc, I_dc_min):
+    r"""Unregulated :math:`U_{diff}^{0DC}` that delivers the zero-sequence part of ``P``.
+
+    .. math:: U = -\frac{\Sigma_P\,\Sigma_I}{2(\Sigma_I^2 + I_{min}^2)},\quad
+              \Sigma_P = \sum_k P^k,\ \Sigma_I = \sum_k I_{sum}^{kDC}
+
+    which equals :math:`-\Sigma_P/(2\Sigma_I)` for :math:`|\Sigma_I| \gg I_{min}` and goes
+    smoothly to 0 as :math:`\Sigma_I \to 0` (no DC current, no power through this term).
+
+    Parameters
+    ----------
+    P : ndarray of float64, shape (3,)
+        Vertical powers to be delivered by :math:`U_{diff}^{0DC}` (W or pu).
+    I_dc : ndarray of float64, shape (3,)
+        DC additive currents :math:`I_{sum}^{kDC}` (A or pu).
+    I_dc_min : float
+        Regularisation current (> 0, e.g. 1 % of rated :math:`\sum_k I_{sum}^{kDC}`).
+
+    Returns
+    -------
+    float
+        Estimate in V (or pu); 0 for non-finite inputs.
+    """
+    sp = P[0] + P[1] + P[2]
+    si = I_dc[0] + I_dc[1] + I_dc[2]
+    den = 2.0 * (si * si + I_dc_min * I_dc_min)
+    if not (den > 0.0) or not (abs(den) < math.inf):
+        return 0.0
+    u = -sp * si / den
+    if u != u or not abs(u) < math.inf:
+        return 0.0
+    return u
+
+
+@njit(cache=True)
+def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
+    r"""Saturation bound :math:`U_0^{max}` keeping half-bridge arm references realisable.
+
+    Realisable means within :math:`[0, v_{C\Sigma}]`.
+
+    The arm references are :math:`u_{u,l} = U_{sum}^{DC}/2 \mp U_{diff}^{0DC} \mp u_{diff}
+    (+ u_{sum}^{AC}/2)`. With :math:`\hat u = \max_k \sqrt2 |U_{diff}^k|` (peak AC differential
+    voltage), :math:`u \ge 0` needs :math:`|U_{diff}^{0DC}| \le U_{sum}^{DC}/2 - \hat u` and
+    :math:`u \le v_{C\Sigma}` needs
+    :math:`|U_{diff}^{0DC}| \le v_{C\Sigma} - U_{sum}^{DC}/2 - \hat u`.
+    The small AC additive voltage and the NLC quantisation are left to ``margin``:
+
+    .. math:: U_0^{max} = \min(U_{sum}^{DC}/2,\ v_{C\Sigma} - U_{sum}^{DC}/2) - \hat u
+              - \mathrm{margin},\ \text{floored at } 0.
+
+    With ``v_csum = U_sum_dc`` (arm capacitor voltage sum equal to the DC voltage, the default
+    when ``v_csum <= 0``) this is :math:`U_{sum}^{DC}/2 - \hat u - \mathrm{margin}`.
+
+    Parameters
+    ----------
+    U_sum_dc : float
+        DC additive voltage :math:`U_{sum}^{DC}` (about :math:`U_{dc}`).
+    Ud_p, Ud_n : complex
+        Positive/negative sequence differential voltage (RMS).
+    margin : float
+        Safety margin (same unit).
+    v_csum : float
+        Sum of the arm's capacitor voltages; ``<= 0`` means ``U_sum_dc``.
+
+    Returns
+    -------
+    float
+        :math:`U_0^{max} \ge 0`.
+    """
+    vc = U_sum_dc if v_csum <= 0.0 else v_csum
+    pk = 0.0
+    for k in range(3):
+        if k == 0:
+            e = complex(1.0, 0.0)
+        elif k == 1:
+            e = complex(_C120, -_S120)
+        else:
+            e = complex(_C120, _S120)
+        a = _SQRT2 * abs(Ud_p * e + Ud_n * e.conjugate())
+        if a > pk:
+            pk = a
+    head = min(0.5 * U_sum_dc, vc - 0.5 * U_sum_dc)
+    b = head - pk - margin
+    if not b > 0.0:
+        return 0.0
+    if not b < math.inf:
+        return 0.0
+    return b
+
+
+@njit(cache=True)
+def pi_step(state, kp, ki, Ts, e, lo, hi):
+    r"""One step of a discrete PI with output saturation and clamping anti-windup.
+
+    ``y = clip(kp*e + x_new, lo, hi)`` where the integrator state ``x = state[0]`` is updated by
+    forward Euler ``x_new = x + ki*Ts*e`` only if that does not push a saturated output further
+    into saturation (conditional integration); the state itself is kept within ``[lo, hi]``.
+
+    Parameters
+    ----------
+    state : ndarray of float64, shape (>= 1,)
+        ``state[0]`` is the integrator (same unit as the output); updated in place.
+    kp : float
+        Proportional gain (output unit per error unit; paper: 0.25 V/V).
+    ki : float
+        Integral gain in 1/s (paper: 12 1/s).
+    Ts : float
+        Sample time in s.
+    e : float
+        Error (non-finite treated as 0).
+    lo, hi : float
+        Output limits, ``lo <= hi`` (swapped otherwise).
+
+    Returns
+    -------
+    float
+        Saturated output.
+    """
+    if lo > hi:
+        lo, hi = hi, lo
+    if e != e or not abs(e) < math.inf:
+        e = 0.0
+    x = state[0]
+    if x != x or not abs(x) < math.inf:
+        x = 0.0
+    x_new = x + ki * Ts * e
+    y_unsat = kp * e + x_new
+    if (y_unsat > hi and e > 0.0) or (y_unsat < lo and e < 0.0):
+        x_new = x  # do not integrate further into saturation
+    if x_new > hi:
+        x_new = hi
+    elif x_new < lo:
+        x_new = lo
+    state[0] = x_new
+    y = kp * e + x_new
+    if y > hi:
+        y = hi
+    elif y < lo:
+        y = lo
+    return y

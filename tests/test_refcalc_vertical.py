@@ -1,0 +1,372 @@
+"""Checks of mmcsim.refcalc.vertical against the identity, the paper and brute force."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numba import njit
+
+from mmcsim.refcalc.sequences import ALPHA, phase_phasor, phasor_to_inst
+from mmcsim.refcalc.vertical import (
+    OUT_SIZE,
+    PINV_METHODS,
+    RCOND,
+    ac_additive_reference,
+    ac_additive_reference_batch,
+    delivered_power,
+    matrix_diagnostics,
+    method_matrix,
+    solve_reference,
+    vertical_power_phase,
+)
+
+TWO_PI_3 = 2 * math.pi / 3
+SQ3 = math.sqrt(3.0)
+rng = np.random.default_rng(12345)
+
+
+def rc(scale=1.0):
+    return complex(*rng.normal(scale=scale, size=2))
+
+
+# ----------------------------------------------------------------------------------------------
+# The paper's printed Method-4 entries (eq:matrix, list M11..M33), typed in for testing only.
+# Magnitudes/angles: U+ = Ud_p, U- = Ud_n, I+ = Is_p, I- = Is_n, Z = |Z_arm|, rho = angle(Z_arm).
+# ----------------------------------------------------------------------------------------------
+def paper_M(Ud_p, Ud_n, Is_p, Is_n, Z_arm, corrected):
+    Up, tp = abs(Ud_p), np.angle(Ud_p)
+    Un, tn = abs(Ud_n), np.angle(Ud_n)
+    Ip, pp = abs(Is_p), np.angle(Is_p)
+    In, pn = abs(Is_n), np.angle(Is_n)
+    Z, r = abs(Z_arm), np.angle(Z_arm)
+    cos, sin = np.cos, np.sin
+    M11 = Z * (-Ip * cos(r - pp) - In * cos(r - pn)) - 2 * Up * cos(tp) - 2 * Un * cos(tn)
+    M12 = Z * (Ip * sin(r - pp) + In * sin(r - pn)) - 2 * Up * sin(tp) - 2 * Un * sin(tn)
+    M13 = M11
+    if corrected:
+        M21 = Z * (-Ip * cos(r - pp - TWO_PI_3) - In * cos(r - pn))
+    else:
+        M21 = Z * (Ip * cos(r - pp - TWO_PI_3) - In * cos(r - pn))
+    M21 += -2 * Up * cos(tp + TWO_PI_3) - 2 * Un * cos(tn)
+    M22 = (Z * (-Ip * cos(r - pp - math.pi / 6) + In * sin(r - pn))
+           - 2 * Up * cos(tp + math.pi / 6) - 2 * Un * sin(tn))
+    if corrected:
+        M23 = Z * (-Ip * cos(r - pp) - In * cos(r - pn + TWO_PI_3))
+    else:
+        M23 = Z * (-Ip * sin(r - pp) - In * cos(r - pn + TWO_PI_3))
+    M23 += -2 * Un * cos(tn - TWO_PI_3) - 2 * Up * cos(tp)
+    M31 = (Z * (-Ip * cos(r - pp + TWO_PI_3) - In * cos(r - pn))
+           - 2 * Up * cos(tp - TWO_PI_3) - 2 * Un * cos(tn))
+    M32 = (Z * (Ip * cos(r - pp + math.pi / 6) + In * sin(r - pn))
+           + 2 * Up * cos(tp - math.pi / 6) - 2 * Un * sin(tn))
+    M33 = (Z * (-Ip * cos(r - pp) - In * cos(r - pn - TWO_PI_3))
+           - 2 * Un * cos(tn + TWO_PI_3) - 2 * Up * cos(tp))
+    return np.array([[M11, M12, M13], [M21, M22, M23], [M31, M32, M33]])
+
+
+def paper_det_sing(Z_arm, Is_p, Ud_p):
+    """Paper eq. (sing): det M for U_diff+ = U_diff-, I_s- = 0."""
+    Z, rho = abs(Z_arm), np.angle(Z_arm)
+    I, ph = abs(Is_p), np.angle(Is_p)
+    U, th = abs(Ud_p), np.angle(Ud_p)
+    return (-3 * Z**3 * I**3 * SQ3 * np.cos(rho - ph) / 2
+            - 3 * U * SQ3 * I**2 * Z**2 * np.cos(2 * rho - 2 * ph + th)
+            - 6 * I * SQ3 * U**2 * Z * np.cos(2 * th + rho - ph)
+            - 6 * I * np.cos(rho - ph) * SQ3 * U**2 * Z
+            - 6 * I**2 * np.cos(th) * SQ3 * U * Z**2)
+
+
+def random_point():
+    return dict(Ug_p=rc(), Ug_n=rc(0.5), Ud_p=rc(), Ud_n=rc(0.5), Is_p=rc(), Is_n=rc(0.3),
+                Z_arm=complex(abs(rng.normal(0.02)), abs(rng.normal(0.15))))
+
+
+def test_method4_matrix_matches_paper_except_misprints():
+    for _ in range(50):
+        op = random_point()
+        M = method_matrix(4, **op)
+        Mc = paper_M(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], True)
+        Mp = paper_M(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], False)
+        np.testing.assert_allclose(M, Mc, atol=1e-12, rtol=1e-12)
+        # the printed M21 and M23 really differ (when I_s+ != 0), the other entries coincide
+        mask = np.ones((3, 3), bool)
+        mask[1, 0] = mask[1, 2] = False
+        np.testing.assert_allclose(M[mask], Mp[mask], atol=1e-12, rtol=1e-12)
+        assert abs(M[1, 0] - Mp[1, 0]) > 1e-6 and abs(M[1, 2] - Mp[1, 2]) > 1e-6
+
+
+def test_printed_adjugate_entry_23_sign():
+    M = method_matrix(4, **random_point())
+    adj = np.linalg.det(M) * np.linalg.inv(M)
+    (M11, M12, M13), (M21, M22, M23), (M31, M32, M33) = M
+    assert adj[1, 2] == pytest.approx(M13 * M21 - M11 * M23, rel=1e-9)  # corrected
+    assert adj[1, 2] != pytest.approx(M11 * M23 - M13 * M21, rel=1e-3)  # printed
+    assert adj[0, 0] == pytest.approx(M22 * M33 - M23 * M32, rel=1e-9)
+    assert adj[2, 1] == pytest.approx(M12 * M31 - M11 * M32, rel=1e-9)
+
+
+def test_matrix_is_the_identity_on_random_currents():
+    """M @ x equals the identity evaluated phase by phase with the method's voltages."""
+    for method in range(5):
+        op = random_point()
+        Isp, Isn = rc(), rc()
+        if method not in PINV_METHODS:
+            Isp = complex(Isp.real, 0.0)
+        M = method_matrix(method, **op)
+        x = np.array([Isn.real, Isn.imag, Isp.real, Isp.imag])[: M.shape[1]]
+        V = (op["Ug_p"], op["Ug_n"]) if method in (0, 1) else (op["Ud_p"], op["Ud_n"])
+        P = []
+        for k in range(3):
+            Isum = phase_phasor(Isp, Isn, k)
+            Usum = -2 * op["Z_arm"] * Isum if method == 4 else 0j
+            P.append(vertical_power_phase(phase_phasor(*V, k), Usum, Isum,
+                                          phase_phasor(op["Is_p"], op["Is_n"], k), 0.0, 0.0))
+        np.testing.assert_allclose(M @ x, P, atol=1e-12)
+
+
+def test_identity_against_time_domain_brute_force():
+    omega = 2 * math.pi * 50
+    t = np.arange(4000) / 4000 / 50  # one period
+    for _ in range(20):
+        Udp, Udn, Ud0 = rc(), rc(), rc(0.2)
+        Usp, Usn = rc(0.1), rc(0.1)
+        Isp, Isn = rc(), rc(0.5)
+        Ip, In = rc(0.3), rc(0.3)
+        U0, Usum_dc = rng.normal(), 3.4 + rng.normal()
+        Idc = rng.normal(size=3)
+        for k in range(3):
+            e = np.exp(1j * ALPHA[k])
+            Ud = Udp * e + Udn / e + Ud0
+            Us = Usp * e + Usn / e
+            Is = Isp * e + Isn / e
+            Isum = Ip * e + In / e
+            ud = phasor_to_inst(Ud, omega, t) + U0
+            us = phasor_to_inst(Us, omega, t) + Usum_dc
+            i_s = phasor_to_inst(Is, omega, t)
+            isum = phasor_to_inst(Isum, omega, t) + Idc[k]
+            uu, ul = -ud + us / 2, ud + us / 2
+            iu, il = i_s / 2 + isum, -i_s / 2 + isum
+            p_bf = np.mean(uu * iu - ul * il)
+            p_id = vertical_power_phase(Ud, Us, Isum, Is, U0, Idc[k])
+            assert p_bf == pytest.approx(p_id, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("method", range(5))
+def test_unlimited_results_deliver_requested_power(method):
+    for _ in range(30):
+        op = random_point()
+        P = rng.normal(scale=0.05, size=3)
+        Idc = 0.3 + 0.05 * rng.normal(size=3)
+        U0 = 0.02 * rng.normal()
+        r = solve_reference(method, **op, P_ref=P, I_dc=Idc, U0dc=U0, I_max=1e6)
+        assert not r.limited and not r.singular
+        if method not in PINV_METHODS:
+            assert r.I_sum_p.imag == 0.0
+        Pd = delivered_power(method, **op, Isum_p=r.I_sum_p, Isum_n=r.I_sum_n, I_dc=Idc, U0dc=U0)
+        np.testing.assert_allclose(Pd, P, atol=1e-12)
+        assert r.undelivered < 1e-12
+        d = matrix_diagnostics(method_matrix(method, **op))
+        assert r.sigma_min == pytest.approx(d["sigma_min"], rel=1e-6)
+
+
+@pytest.mark.parametrize("method", PINV_METHODS)
+def test_pinv_methods_are_minimum_norm_moore_penrose(method):
+    op = random_point()
+    P = rng.normal(scale=0.05, size=3)
+    Idc = np.full(3, 0.3)
+    U0 = 0.01
+    M = method_matrix(method, **op)
+    x = np.linalg.pinv(M) @ (P + 2 * U0 * Idc)
+    r = solve_reference(method, **op, P_ref=P, I_dc=Idc, U0dc=U0)
+    np.testing.assert_allclose([r.I_sum_n.real, r.I_sum_n.imag, r.I_sum_p.real, r.I_sum_p.imag],
+                               x, atol=1e-12)
+
+
+def test_method0_ignores_udiff0():
+    op = random_point()
+    P, Idc = np.array([0.01, 0.0, -0.02]), np.full(3, 0.3)
+    assert solve_reference(0, **op, P_ref=P, I_dc=Idc, U0dc=0.3) == solve_reference(
+        0, **op, P_ref=P, I_dc=Idc, U0dc=0.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Singularities
+# ----------------------------------------------------------------------------------------------
+def sag_sequences(kind, V):
+    if kind == "B":
+        Ua, Ub, Uc = V, -0.5 - 1j * SQ3 / 2, -0.5 + 1j * SQ3 / 2
+        a = np.exp(2j * math.pi / 3)
+        return (Ua + a * Ub + a * a * Uc) / 3, (Ua + a * a * Ub + a * Uc) / 3
+    return {
+        "C": ((1 + V) / 2, (1 - V) / 2),
+        "D": ((1 + V) / 2, -(1 - V) / 2),
+        "E": ((1 + 2 * V) / 3, (1 - V) / 3),
+        "F": ((1 + 2 * V) / 3, -(1 - V) / 3),
+        "G": ((1 + 2 * V) / 3, (1 - V) / 3),
+    }[kind]
+
+
+def test_method0_det_closed_form():
+    for _ in range(30):
+        Up, Un = rc(), rc()
+        d = np.linalg.det(method_matrix(0, Up, Un, 0, 0))
+        assert d == pytest.approx(-12 * SQ3 * Up.real * (abs(Up) ** 2 - abs(Un) ** 2), rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["C", "D", "E", "F", "G"])
+@pytest.mark.parametrize("rot", [0.0, TWO_PI_3, -TWO_PI_3])
+def test_method0_singular_at_singular_sags(kind, rot):
+    P, Idc = np.array([0.02, -0.01, 0.005]), np.full(3, 0.3)
+    Up, Un = sag_sequences(kind, 0.0)
+    Un = Un * np.exp(1j * rot)
+    r = solve_reference(0, Up, Un, 0, 0, 0, 0, 0, P_ref=P, I_dc=Idc, I_max=1.0)
+    assert r.singular
+    assert matrix_diagnostics(method_matrix(0, Up, Un, 0, 0))["rcond"] < 1e-14
+    for V in (0.05, 0.3, 0.7, 1.0):
+        Up, Un = sag_sequences(kind, V)
+        r = solve_reference(0, Up, Un * np.exp(1j * rot), 0, 0, 0, 0, 0, P_ref=P, I_dc=Idc)
+        assert not r.singular and r.undelivered < 1e-12
+
+
+@pytest.mark.parametrize("V", [0.0, 0.3, 0.9])
+def test_method0_not_singular_for_type_B(V):
+    Up, Un = sag_sequences("B", V)
+    r = solve_reference(0, Up, Un, 0, 0, 0, 0, 0, P_ref=[0.02, -0.01, 0.0], I_dc=[0.3] * 3)
+    assert not r.singular and r.undelivered < 1e-12
+
+
+def test_method2_singular_when_udiff_p_equals_udiff_n():
+    for _ in range(10):
+        Ud = rc()
+        r = solve_reference(2, 0, 0, Ud, Ud, rc(), 0, 0.01 + 0.15j, [0.02, 0.0, -0.01], [0.3] * 3)
+        assert r.singular
+        r = solve_reference(2, 0, 0, Ud, 0.8 * Ud, rc(), 0, 0.01 + 0.15j, [0.02, 0, -0.01],
+                            [0.3] * 3)
+        assert not r.singular
+
+
+def internal_C():
+    Z_s, Z_arm = 0.005 + 0.18j, 0.01 + 0.15j
+    Z_eq = Z_s + Z_arm / 2
+    Is_p = 0.24 * np.exp(1j * math.radians(87.75)) / Z_eq
+    Ug_p = 0.5 + 0j
+    Ud_p = Ug_p + Z_eq * Is_p
+    return dict(Ug_p=Ug_p, Ug_n=Ud_p, Ud_p=Ud_p, Ud_n=Ud_p, Is_p=Is_p, Is_n=0j, Z_arm=Z_arm)
+
+
+def test_method4_internal_C_not_singular_and_det_equals_eq_sing():
+    op = internal_C()
+    assert abs(op["Is_p"]) == pytest.approx(0.94, abs=0.01)
+    assert abs(op["Ud_p"]) == pytest.approx(0.563, abs=1e-3)
+    assert math.degrees(np.angle(op["Ud_p"])) == pytest.approx(25.2, abs=0.1)  # paper: 25.49
+    M = method_matrix(4, **op)
+    assert np.linalg.det(M) == pytest.approx(paper_det_sing(op["Z_arm"], op["Is_p"], op["Ud_p"]),
+                                             rel=1e-9)
+    r = solve_reference(4, **op, P_ref=[0.02, -0.01, 0.005], I_dc=[0.15] * 3, U0dc=0.0)
+    assert not r.singular and r.undelivered < 1e-12
+    assert solve_reference(2, **op, P_ref=[0.02, -0.01, 0.005], I_dc=[0.15] * 3).singular
+    # eq. (sing) holds with all angles measured in the frame of the phasors (any frame)
+    for _ in range(20):
+        Z, Isp, Udp = complex(0.01, 0.15) * (1 + 0.3 * rng.normal()), rc(), rc()
+        d = np.linalg.det(method_matrix(4, 0, 0, Udp, Udp, Isp, 0, Z))
+        assert d == pytest.approx(paper_det_sing(Z, Isp, Udp), rel=1e-9, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------
+# Robustness: edge cases and properties
+# ----------------------------------------------------------------------------------------------
+def _peak(r):
+    return max(abs(phase_phasor(r.I_sum_p, r.I_sum_n, k)) for k in range(3))
+
+
+@pytest.mark.parametrize("method", range(5))
+def test_zero_and_huge_inputs_are_finite(method):
+    cases = [
+        dict(Ug_p=0, Ug_n=0, Ud_p=0, Ud_n=0, Is_p=0, Is_n=0, Z_arm=0),
+        dict(Ug_p=1e300, Ug_n=-1e300j, Ud_p=1e300, Ud_n=1e-300, Is_p=1e300, Is_n=0, Z_arm=1e300),
+        dict(Ug_p=1e-300, Ug_n=0, Ud_p=1e-300, Ud_n=0, Is_p=1e-300, Is_n=0, Z_arm=1e-300),
+        dict(Ug_p=complex("nan"), Ug_n=complex("inf"), Ud_p=complex("nan"), Ud_n=1, Is_p=1,
+             Is_n=complex("-inf"), Z_arm=0.1j),
+    ]
+    for op in cases:
+        for P, Idc, U0, Imax in [([1e300, -1e300, 1e300], [1e300] * 3, 1e300, 1.0),
+                                 ([1.0, 0, 0], [0.0] * 3, 0.0, np.inf),
+                                 ([0.0, 0, 0], [0.3] * 3, 0.0, 0.0),
+                                 ([np.nan, np.inf, -np.inf], [np.nan] * 3, np.nan, np.nan)]:
+            out = np.empty(OUT_SIZE)
+            ac_additive_reference(method, *(complex(op[k]) for k in op),
+                                  np.array(P, float), np.array(Idc, float), U0, Imax, out)
+            assert np.all(np.isfinite(out)), (op, P, out)
+
+
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
+cplx = st.one_of(st.complex_numbers(max_magnitude=1e4, allow_nan=False, allow_infinity=False),
+                 st.sampled_from([0j, 1 + 0j, 0.5 + 0j, -0.5 + 0j, 1j]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(method=st.integers(0, 4), Ugp=cplx, Ugn=cplx, Udp=cplx, Udn=cplx, Isp=cplx, Isn=cplx,
+       Z=cplx, P=st.lists(finite, min_size=3, max_size=3),
+       Idc=st.lists(finite, min_size=3, max_size=3), U0=finite,
+       Imax=st.floats(min_value=0.0, max_value=1e3), same=st.booleans())
+def test_property_finite_and_within_limit(method, Ugp, Ugn, Udp, Udn, Isp, Isn, Z, P, Idc, U0,
+                                          Imax, same):
+    if same:  # exactly singular voltage sets for Methods 0-3
+        Ugn, Udn = Ugp, Udp
+    r = solve_reference(method, Ugp, Ugn, Udp, Udn, Isp, Isn, Z, P, Idc, U0, Imax)
+    vals = [r.I_sum_p.real, r.I_sum_p.imag, r.I_sum_n.real, r.I_sum_n.imag, r.sigma_min,
+            r.undelivered]
+    assert all(math.isfinite(v) for v in vals)
+    pk = _peak(r)
+    assert pk <= Imax * (1 + 1e-9) + 1e-300
+    b = np.array(P) + (0.0 if method == 0 else 2 * U0 * np.array(Idc))
+    if r.limited:
+        assert pk == pytest.approx(Imax, rel=1e-9, abs=1e-300)
+    elif not r.singular:
+        # not limited and not singular: delivered exactly (relative to the demand)
+        assert r.undelivered <= 1e-6 * (np.abs(b).max() + 1e-300) + 1e-300
+    if method not in PINV_METHODS:
+        assert r.I_sum_p.imag == 0.0
+
+
+def test_flag_set_when_limited_near_singularity():
+    Up, Un = sag_sequences("C", 1e-6)
+    r = solve_reference(0, Up, Un, 0, 0, 0, 0, 0, [0.02, -0.01, 0.005], [0.3] * 3, I_max=0.5)
+    assert r.limited and not r.singular and _peak(r) == pytest.approx(0.5)
+    assert r.undelivered > 0.005
+
+
+def test_batch_equals_scalar_kernel():
+    N = 200
+    ops = [random_point() for _ in range(N)]
+    arr = {k: np.array([o[k] for o in ops]) for k in ops[0]}
+    P = rng.normal(scale=0.05, size=(N, 3))
+    Idc = 0.3 + 0.1 * rng.normal(size=(N, 3))
+    U0 = 0.01 * rng.normal(size=N)
+    for method in range(5):
+        res = ac_additive_reference_batch(method, **arr, P_ref=P, I_dc=Idc, U0dc=U0, I_max=0.05)
+        for i in range(0, N, 17):
+            r = solve_reference(method, **ops[i], P_ref=P[i], I_dc=Idc[i], U0dc=U0[i],
+                                I_max=0.05)
+            assert res.I_sum_p[i] == r.I_sum_p and res.I_sum_n[i] == r.I_sum_n
+            assert res.limited[i] == r.limited and res.singular[i] == r.singular
+
+
+@njit
+def _caller(out):
+    P = np.array([0.01, -0.02, 0.0])
+    Idc = np.array([0.3, 0.3, 0.3])
+    ac_additive_reference(4, 1.0 + 0j, 0j, 1.02 + 0.1j, 0.01j, 0.9 + 0.1j, 0j, 0.01 + 0.15j,
+                          P, Idc, 0.0, 1.0, out)
+
+
+def test_kernel_callable_from_numba():
+    out = np.empty(OUT_SIZE)
+    _caller(out)
+    assert np.all(np.isfinite(out)) and out[6] < 1e-12 and out[1] == 0.0
+
+
+def test_rcond_documented_value():
+    assert 0 < RCOND < 1e-6
