@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from mmcsim.control.controller import controller_step
 from mmcsim.control.openloop import openloop_step
 from mmcsim.faults import grid_voltage_abc
 from mmcsim.plant.circuit import circuit_rhs, circuit_solve
@@ -189,6 +190,8 @@ def run_loop(
             _measure(t, model, i6, vsum6, vsm, Csm, C_arm, N, ug, U_dc, meas)
             if ctrl_kind == CTRL_OPENLOOP:
                 openloop_step(cstate, cpar, meas, t, out)
+            else:
+                controller_step(cstate, cpar, meas, t, out)
             if first or delay == 0:
                 for j in range(n_out):
                     held[j] = out[j]
