@@ -224,3 +224,128 @@ def test_valid_defaults_construct():
     MMCParams(arm_z_dev=TABLE_III["dev5"], neutral="earthed", R_on=1e-3, C_tol=0.05)
     SimConfig()
     SimConfig(model="submodule", balancing_period=200e-6, T_s=20e-6, rec_dt=20e-6)
+
+
+# --------------------------------------------------------------------------------------------
+# unequal arm impedances, isolated and earthed neutral
+# --------------------------------------------------------------------------------------------
+def _run_averaged(p, sched, t_end=0.04, dt=20e-6):
+    ss = steady_state(p, OperatingPoint())
+    cfg = SimConfig(model="averaged", dt=dt, T_s=dt, t_end=t_end, rec_dt=dt, delay_samples=0)
+    out = run_engine(p, cfg, np.asarray(sched, dtype=float), 0, np.zeros(1),
+                     openloop_params(p.omega, ss.A, ss.U_diff), 8, [])
+    return to_dataset(out, p.N)
+
+
+def _end_of_step_arm_voltage(ds):
+    """Inserted arm voltage at the end of each step, rebuilt from the records.
+
+    The recorded ``u_arm`` is the value at the start of a step; within the step the
+    insertion index m = u_arm/v_sum is held, so at the end the arm voltage is m v_sum(t+dt).
+    """
+    u, v = ds.u_arm.values, ds.v_sum.values
+    return u[:-1] * v[1:] / v[:-1]
+
+
+def loop_residuals(ds, p, R6, L6):
+    """KVL residuals of the leg loops and the upper-arm phase-to-phase loops, in V.
+
+    Integrated over each plant step by the trapezoid rule (with the end-of-step arm voltage),
+    divided by dt, so a residual is a mean loop voltage over the step:
+
+    - leg k:   U_dc - u_u - u_l - R_u i_u - R_l i_l - L_u di_u/dt - L_l di_l/dt = 0
+    - a-b, a-c: (u_u + R_u i_u + L_u di_u/dt + R_s i_s + L_s di_s/dt + u_g)_a - (...)_j = 0
+    """
+    dt = float(ds.time[1] - ds.time[0])
+    i = ds.i_arm.values
+    ue = _end_of_step_arm_voltage(ds)
+    um = 0.5 * (ds.u_arm.values[:-1] + ue)
+    im = 0.5 * (i[:-1] + i[1:])
+    di = np.diff(i, axis=0) / dt
+    ig = i[:, :3] - i[:, 3:]
+    igm = 0.5 * (ig[:-1] + ig[1:])
+    dig = np.diff(ig, axis=0) / dt
+    ug = ds.u_g.values
+    ugm = 0.5 * (ug[:-1] + ug[1:])
+    drop = um + R6 * im + L6 * di  # arm voltage drop, per arm
+    leg = p.U_dc - drop[:, :3] - drop[:, 3:]
+    path = drop[:, :3] + p.R_s * igm + p.L_s * dig + ugm  # DC+ pole to neutral, per phase
+    return leg, path[:, [0]] - path[:, 1:]
+
+
+@pytest.mark.parametrize("dev", ["dev5", "dev10"])
+def test_unequal_arms_isolated_neutral(dev):
+    """Table III deviations, isolated neutral, open loop at the rated point, 2 cycles.
+
+    Measured: |sum of grid currents| <= 7.2e-15 of the peak current (rounding); loop KVL
+    residuals (mean over each step, trapezoid + finite differences of the recorded signals)
+    <= 2.6e-6 of U_dc (1.7 V) for dev5 and dev10, while evaluating the same loops with the
+    nominal (equal) R and L gives 2.5e-3 (dev5) and 6.3e-3 (dev10) of U_dc, so the per-arm
+    impedances are the ones the engine integrates. The recorded neutral voltage v_n (up to
+    about 200 V here) agrees with the one solved from the independent reference network to
+    5e-17 of U_dc. Asserted: 1e-12, 1e-5, a factor 100, 1e-12.
+    """
+    p = MMCParams(arm_z_dev=TABLE_III[dev])
+    ds = _run_averaged(p, [[0.0, p.U_base, 0, 0, 0, 0, 0]])
+    i_peak = np.abs(ds.i_s.values).max()
+    s = np.abs(ds.i_s.values.sum(axis=1)).max() / i_peak
+    R6, L6 = p.arm_RL()
+    leg, pp = loop_residuals(ds, p, R6, L6)
+    res = max(np.abs(leg).max(), np.abs(pp).max()) / p.U_dc
+    R0, L0 = MMCParams().arm_RL()
+    leg0, pp0 = loop_residuals(ds, p, R0, L0)
+    res0 = max(np.abs(leg0).max(), np.abs(pp0).max()) / p.U_dc
+    # v_n from the reference network, with the recorded (start of step) state
+    Minv = np.linalg.inv(reference_matrix(L6, p.L_s, p.L_dc, False))
+    vn = np.array([
+        (Minv @ reference_rhs_vector(i6, u6, ug, R6, p.R_s, p.R_dc, p.U_dc))[9]
+        for i6, u6, ug in zip(ds.i_arm.values, ds.u_arm.values, ds.u_g.values, strict=True)
+    ])
+    evn = np.abs(vn - ds.v_n.values).max() / p.U_dc
+    print(f"{dev}: sum i_s {s:.1e}, KVL {res:.1e} (nominal R, L: {res0:.1e}), v_n {evn:.1e}, "
+          f"max |v_n| {np.abs(vn).max():.0f} V")
+    assert s < 1e-12
+    assert res < 1e-5
+    assert res0 > 100 * res
+    assert evn < 1e-12
+
+
+def test_zero_sequence_grid_voltage_isolated_vs_earthed():
+    """A 0.1 pu zero-sequence grid voltage, applied from t = 0, over 2 cycles.
+
+    Isolated neutral: the arm currents are unchanged to 1e-11 of their peak (the circuit is
+    invariant under u_g -> u_g + u0, v_n -> v_n - u0) and v_n moves by exactly -u0(t) (to
+    1e-9 of U_dc). Earthed neutral: a zero-sequence current i0 = (i_sa + i_sb + i_sc)/3 flows
+    with phasor -U0/(Z_s + Z_arm/2) (the phase of U0 is chosen so that i0(0) = 0 has no DC
+    transient); measured error of i0 against that phasor 0.85 % of its amplitude (the half-step
+    lag of the held insertion, as for the positive sequence), asserted < 2 %. With a balanced
+    grid the earthed neutral carries 4.1e-4 of the peak current (asserted < 2e-3).
+    """
+    p_iso = MMCParams()
+    p_e = MMCParams(neutral="earthed")
+    I0 = -0.05j * p_iso.I_base  # zero-sequence current phasor aimed at (RMS)
+    U0 = -I0 * p_iso.Z_eq
+    base = [0.0, p_iso.U_base, 0, 0, 0, 0, 0]
+    zs = [0.0, p_iso.U_base, 0, 0, 0, U0.real, U0.imag]
+    a = _run_averaged(p_iso, [base])
+    b = _run_averaged(p_iso, [zs])
+    t = a.time.values
+    u0 = math.sqrt(2.0) * np.real(U0 * np.exp(1j * p_iso.omega * t))
+    np.testing.assert_allclose(b.i_arm.values, a.i_arm.values, rtol=0,
+                               atol=1e-11 * np.abs(a.i_arm.values).max())
+    assert np.abs(b.i_s.values.sum(axis=1)).max() < 1e-10 * np.abs(b.i_s.values).max()
+    np.testing.assert_allclose(b.v_n.values - a.v_n.values, -u0, rtol=0, atol=1e-9 * p_iso.U_dc)
+
+    e = _run_averaged(p_e, [zs])
+    e0 = _run_averaged(p_e, [base])
+    # balanced grid, earthed: only the held-insertion deviation (m held, v_sum moving within the
+    # step, differently per phase) has a zero-sequence part: measured 4.1e-4 of the peak current
+    z0 = np.abs(e0.i_s.values.sum(axis=1)).max() / np.abs(e0.i_s.values).max()
+    print(f"earthed, balanced grid: |sum i_s| / peak {z0:.1e}")
+    assert z0 < 2e-3
+    np.testing.assert_allclose(e.v_n.values, 0.0, atol=1e-9)
+    i0 = e.i_s.values.sum(axis=1) / 3.0
+    i0_ref = math.sqrt(2.0) * np.real(I0 * np.exp(1j * p_e.omega * t))
+    err = np.abs(i0 - i0_ref).max() / (math.sqrt(2.0) * abs(I0))
+    print(f"earthed zero-sequence current error {err:.2e}")
+    assert err < 0.02
