@@ -84,7 +84,7 @@ _EA = (complex(1.0, 0.0), complex(_C120, -_S120), complex(_C120, _S120))  # e^{j
 # --------------------------------------------------------------------------------------------
 # The identity
 # --------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vertical_power_phase(U_diff, U_sum, I_sum, I_s, U0dc, I_sum_dc):
     r"""Vertical power of one phase from its phasors (the identity, eq:Pu_l_abc).
 
@@ -111,7 +111,7 @@ def vertical_power_phase(U_diff, U_sum, I_sum, I_s, U0dc, I_sum_dc):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P):
     """AC part of the identity (no U_diff^0DC term) as seen by ``method``; writes P[0..2]."""
     if method == 0 or method == 1:
@@ -133,10 +133,9 @@ def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, 
         P[k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
 
 
-@njit(cache=True)
-def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M):
+@njit(cache=True, error_model="numpy")
+def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     """Fill the 3x4 matrix M column by column from the identity on unit unknowns."""
-    col = np.empty(3)
     for j in range(4):
         if j == 0:
             Ip, In = 0.0j, 1.0 + 0.0j
@@ -190,7 +189,7 @@ def method_matrix(
     M = np.empty((3, 4))
     _build_matrix(
         int(method), complex(Ug_p), complex(Ug_n), complex(Ud_p), complex(Ud_n),
-        complex(Is_p), complex(Is_n), complex(Z_arm), M,
+        complex(Is_p), complex(Is_n), complex(Z_arm), M, np.empty(3),
     )
     return M if method in PINV_METHODS else M[:, :3].copy()
 
@@ -203,7 +202,7 @@ def _check_method(method: int) -> None:
 # --------------------------------------------------------------------------------------------
 # Sanitising helpers
 # --------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sf(x):
     """Finite float clipped to [-CLIP, CLIP]; NaN -> 0."""
     if x != x:
@@ -215,7 +214,7 @@ def _sf(x):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sc(z):
     """Finite complex with |z| <= CLIP (per component), non-finite parts -> 0 / clipped."""
     return complex(_sf(z.real), _sf(z.imag))
@@ -224,7 +223,7 @@ def _sc(z):
 # --------------------------------------------------------------------------------------------
 # Linear algebra kernels (3 x n, n = 3 or 4), allocation-light
 # --------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _smallest_sv(M, n, r_prod):
     """Smallest singular value of the 3 x n matrix M (first n columns).
 
@@ -262,20 +261,16 @@ def _smallest_sv(M, n, r_prod):
     return math.sqrt(lam)
 
 
-@njit(cache=True)
-def _qr_solve(M, n, b, y, A, v):
-    """Minimum-norm solution of M[:, :n] y = b by Householder QR of M^T (n x 3).
+@njit(cache=True, error_model="numpy")
+def _qr_factor(M, n, A, v, betas):
+    """Householder QR of M[:, :n]^T (n x 3) in place in A; reflectors in v, betas.
 
-    A (4x3) and v (3x4) are scratch arrays. Returns r11*r22*r33 (signed).
+    Returns r11*r22*r33 (signed); |r11 r22 r33| = sigma_1 sigma_2 sigma_3 of M.
     """
     for i in range(n):
         for j in range(3):
             A[i, j] = M[j, i]
-    betas0 = 0.0
-    betas1 = 0.0
-    betas2 = 0.0
     for j in range(3):
-        # Householder vector for A[j:n, j]
         norm2 = 0.0
         for i in range(j, n):
             norm2 += A[i, j] * A[i, j]
@@ -300,32 +295,25 @@ def _qr_solve(M, n, b, y, A, v):
                     s *= beta
                     for i in range(j, n):
                         A[i, jj] -= s * v[j, i]
-        if j == 0:
-            betas0 = beta
-        elif j == 1:
-            betas1 = beta
-        else:
-            betas2 = beta
-    r00 = A[0, 0]
-    r11 = A[1, 1]
-    r22 = A[2, 2]
-    r_prod = r00 * r11 * r22
-    if r_prod == 0.0:
-        for i in range(n):
-            y[i] = 0.0
-        return 0.0
-    # R^T z = b (forward substitution)
-    z0 = b[0] / r00
-    z1 = (b[1] - A[0, 1] * z0) / r11
-    z2 = (b[2] - A[0, 2] * z0 - A[1, 2] * z1) / r22
-    for i in range(4):
-        y[i] = 0.0
+        betas[j] = beta
+    return A[0, 0] * A[1, 1] * A[2, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def _qr_apply(A, v, betas, n, b, y):
+    """Minimum-norm solution y of M y = b from the factors of :func:`_qr_factor` (R nonsingular).
+
+    With M^T = Q R: R^T z = b (forward substitution), y = Q [z; 0].
+    """
+    z0 = b[0] / A[0, 0]
+    z1 = (b[1] - A[0, 1] * z0) / A[1, 1]
+    z2 = (b[2] - A[0, 2] * z0 - A[1, 2] * z1) / A[2, 2]
     y[0] = z0
     y[1] = z1
     y[2] = z2
-    # y = H0 H1 H2 [z; 0]
+    y[3] = 0.0
     for j in range(2, -1, -1):
-        beta = betas0 if j == 0 else (betas1 if j == 1 else betas2)
+        beta = betas[j]
         if beta == 0.0:
             continue
         s = 0.0
@@ -334,10 +322,9 @@ def _qr_solve(M, n, b, y, A, v):
         s *= beta
         for i in range(j, n):
             y[i] -= s * v[j, i]
-    return r_prod
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _svd_solve(M, n, b, y):
     """Truncated-SVD minimum-norm least-squares solution (rcond = RCOND relative to sigma_1)."""
     A = np.ascontiguousarray(M[:, :n])
@@ -354,7 +341,7 @@ def _svd_solve(M, n, b, y):
             y[i] += c * vt[r, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _norm3(b, bmax):
     """Overflow-safe Euclidean norm of a 3-vector with max |entry| ``bmax``, clipped to CLIP."""
     if not bmax > 0.0:
@@ -366,7 +353,7 @@ def _norm3(b, bmax):
     return min(bmax * math.sqrt(acc), CLIP)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _peak_phase_current(x0, x1, x2, x3):
     """max_k |I_sum^k| for I_sum^- = x0 + j x1, I_sum^+ = x2 + j x3."""
     Ip = complex(x2, x3)
@@ -383,7 +370,7 @@ def _peak_phase_current(x0, x1, x2, x3):
 # --------------------------------------------------------------------------------------------
 # The kernel
 # --------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ac_additive_reference(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out
 ):
@@ -417,6 +404,26 @@ def ac_additive_reference(
         sigma_min (smallest singular value of the method's matrix, units of M),
         undelivered power ||b - M x||_2, singular (0/1)]``.
     """
+    M = np.empty((3, 4))
+    A = np.empty((4, 4))
+    v = np.empty((3, 4))
+    w = np.empty((8, 4))
+    _reference_core(
+        method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
+        M, A, v, w[0], w[1], w[2], w[3], w[4], w[5], w[6],
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _reference_core(
+    method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
+    M, A, v, b, bn, y, res, dy, col, betas,
+):
+    """Body of :func:`ac_additive_reference` with caller-provided scratch arrays.
+
+    M (3x4), A (4x4), v (3x4) and b, bn, y, res, dy, col, betas (each >= 4 floats); passing
+    them avoids allocations and reference counting of views in the vectorised loop.
+    """
     for i in range(OUT_SIZE):
         out[i] = 0.0
     Ug_p = _sc(Ug_p)
@@ -432,7 +439,6 @@ def ac_additive_reference(
         imax = 0.0
     elif imax > CLIP:
         imax = CLIP
-    b = np.empty(3)
     bmax = 0.0
     for k in range(3):
         b[k] = _sf(P_ref[k]) + 2.0 * u0 * _sf(I_dc[k])
@@ -443,8 +449,7 @@ def ac_additive_reference(
         out[7] = 1.0
         return
     n = 4 if (method == 1 or method == 3) else 3
-    M = np.empty((3, 4))
-    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M)
+    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
     s = 0.0
     for i in range(3):
         for j in range(n):
@@ -461,27 +466,22 @@ def ac_additive_reference(
             M[i, j] /= s
             fro += M[i, j] * M[i, j]
     fro = math.sqrt(fro)
-    bn = np.empty(3)
     for k in range(3):
         bn[k] = b[k] / bmax if bmax > 0.0 else 0.0
-    y = np.zeros(4)
-    A = np.empty((4, 3))
-    v = np.empty((3, 4))
-    r_prod = _qr_solve(M, n, bn, y, A, v)
+    r_prod = _qr_factor(M, n, A, v, betas)
     smin = _smallest_sv(M, n, abs(r_prod))
-    singular = smin <= RCOND * fro
+    singular = r_prod == 0.0 or smin <= RCOND * fro
     if singular:
         _svd_solve(M, n, bn, y)
     else:
-        # one step of iterative refinement
-        res = np.empty(3)
+        _qr_apply(A, v, betas, n, bn, y)
+        # one step of iterative refinement with the same factors
         for i in range(3):
             acc = bn[i]
             for j in range(n):
                 acc -= M[i, j] * y[j]
             res[i] = acc
-        dy = np.zeros(4)
-        _qr_solve(M, n, res, dy, A, v)
+        _qr_apply(A, v, betas, n, res, dy)
         for j in range(n):
             y[j] += dy[j]
     for j in range(n, 4):
@@ -525,7 +525,7 @@ def ac_additive_reference(
     out[7] = 1.0 if singular else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def undelivered_power(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P_ref, I_dc, U0dc, res
 ):
@@ -676,7 +676,7 @@ def solve_reference(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ac_additive_reference_loop(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out
 ):
@@ -695,11 +695,31 @@ def ac_additive_reference_loop(
     out : ndarray of float64, shape (N, 8)
         Kernel outputs, row by row.
     """
+    M = np.empty((3, 4))
+    A = np.empty((4, 4))
+    v = np.empty((3, 4))
+    b = np.empty(4)
+    bn = np.empty(4)
+    y = np.empty(4)
+    res = np.empty(4)
+    dy = np.empty(4)
+    col = np.empty(4)
+    betas = np.empty(4)
+    p = np.empty(3)
+    idc = np.empty(3)
+    o = np.empty(OUT_SIZE)
+    # element copies instead of row views: creating views costs more than the copies
     for i in range(Ug_p.shape[0]):
-        ac_additive_reference(
+        for k in range(3):
+            p[k] = P_ref[i, k]
+            idc[k] = I_dc[i, k]
+        _reference_core(
             method, Ug_p[i], Ug_n[i], Ud_p[i], Ud_n[i], Is_p[i], Is_n[i], Z_arm[i],
-            P_ref[i], I_dc[i], U0dc[i], I_max[i], out[i],
+            p, idc, U0dc[i], I_max[i], o,
+            M, A, v, b, bn, y, res, dy, col, betas,
         )
+        for k in range(OUT_SIZE):
+            out[i, k] = o[k]
 
 
 @dataclass(frozen=True)

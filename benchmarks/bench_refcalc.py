@@ -1,0 +1,101 @@
+"""Benchmark of the vectorised reference path (10^6 operating points, one core).
+
+Run:  PYTHONPATH=src python benchmarks/bench_refcalc.py [--n 1000000] [--methods 0 1 2 3 4]
+
+Compile (or cache load) time is measured separately from the timed runs. Results are written
+to benchmarks/bench_refcalc.json next to this file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+from mmcsim.refcalc.vertical import OUT_SIZE, ac_additive_reference_loop  # noqa: E402
+
+
+def operating_points(n: int, seed: int = 0) -> tuple:
+    rng = np.random.default_rng(seed)
+
+    def c(scale):
+        return (rng.normal(scale=scale, size=n) + 1j * rng.normal(scale=scale, size=n))
+
+    Ug_p = 1.0 + c(0.1)
+    Ug_n = c(0.2)
+    Is_p = 0.95 - 0.31j + c(0.1)
+    Z_eq = 0.005 + 0.18j + (0.01 + 0.15j) / 2
+    Ud_p = Ug_p + Z_eq * Is_p
+    Ud_n = Ug_n.copy()
+    Is_n = np.zeros(n, complex)
+    Z_arm = np.full(n, 0.01 + 0.15j)
+    P = rng.normal(scale=0.02, size=(n, 3))
+    Idc = 0.28 + 0.02 * rng.normal(size=(n, 3))
+    U0 = 0.01 * rng.normal(size=n)
+    Imax = np.full(n, 0.5)
+    return Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P, Idc, U0, Imax
+
+
+def machine() -> dict:
+    def sh(cmd):
+        try:
+            return subprocess.run(cmd, shell=True, capture_output=True, text=True,
+                                  timeout=10).stdout.strip()
+        except Exception as exc:  # pragma: no cover
+            return f"unavailable ({exc})"
+
+    return {"nproc": sh("nproc"), "lscpu_head": sh("lscpu | head"),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "numba": __import__("numba").__version__}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--methods", type=int, nargs="*", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+
+    small = operating_points(10)
+    out = np.empty((10, OUT_SIZE))
+    t0 = time.perf_counter()
+    ac_additive_reference_loop(4, *small, out)
+    compile_s = time.perf_counter() - t0  # compile, or load from the numba cache
+
+    pts = operating_points(args.n)
+    out = np.empty((args.n, OUT_SIZE))
+    results = {}
+    for m in args.methods:
+        times = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            ac_additive_reference_loop(m, *pts, out)
+            times.append(time.perf_counter() - t0)
+        results[str(m)] = {
+            "best_s": min(times), "median_s": float(np.median(times)),
+            "ns_per_point": 1e9 * min(times) / args.n,
+            "fraction_limited": float(out[:, 4].mean()),
+            "fraction_singular": float(out[:, 7].mean()),
+            "all_finite": bool(np.isfinite(out).all()),
+        }
+        print(f"method {m}: best {min(times):.3f} s for {args.n} points "
+              f"({results[str(m)]['ns_per_point']:.0f} ns/point), "
+              f"limited {results[str(m)]['fraction_limited']:.3%}")
+    print(f"first call (compile or cache load): {compile_s:.2f} s")
+    data = {"n_points": args.n, "repeat": args.repeat, "compile_or_cache_load_s": compile_s,
+            "threads": 1, "methods": results, "machine": machine()}
+    path = Path(__file__).with_name("bench_refcalc.json")
+    path.write_text(json.dumps(data, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
