@@ -321,7 +321,7 @@ def test_sequence_retune_off_nominal_frequency():
         assert abs(y[-1] - X) < 1e-5
     # and without retuning the error is visible but small (the DSOGI is a band-pass at 50 Hz)
     ys = _extract(*Xs, f=f)
-    assert 1e-4 < abs(ys[0][-1] - Xs[0]) < 0.05
+    assert 1e-3 < abs(ys[0][-1] - Xs[0]) / abs(Xs[0]) < 0.05  # measured 2.3 %
 
 
 def test_sequence_state_size():

@@ -82,7 +82,8 @@ def pll_params(
         Nominal frequency in Hz (feed-forward of the angle integration).
     df_max : float
         Frequency output band ``f0 +- df_max`` in Hz (default 5 Hz: ten times the 0.5 Hz
-        deviation the tests allow, and well inside the extractor's +-25 Hz passband).
+        deviation the tests allow, and well inside the extractor's passband, -3 dB width
+        k*f0 = 71 Hz).
     u_min_frac : float
         ``U_min = u_min_frac * u_nom``.
 
