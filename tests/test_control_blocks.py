@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 from numba import njit
 from scipy import signal
 
@@ -267,6 +269,19 @@ def test_sequence_extraction_steady_state(Xs):
     for y, X in ((yp, Xp), (yn, Xn), (y0, X0)):
         assert abs(y[-1] - X) < 5e-3 * scale  # requirement: < 0.5 %
         assert abs(y[-1] - X) < 1e-5 * scale  # what the prewarped DSOGI actually achieves
+
+
+phasor = hst.complex_numbers(max_magnitude=1.5, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(phasor, phasor, phasor)
+def test_sequence_extraction_arbitrary_sets(Xp, Xn, X0):
+    # from a zero state, two periods after the start of an arbitrary set
+    ys = _extract(Xp, Xn, X0, T=0.1, pre=np.zeros(6))
+    scale = max(abs(Xp), abs(Xn), abs(X0), 1e-3)
+    for y, X in zip(ys, (Xp, Xn, X0), strict=True):
+        assert abs(y[-1] - X) < 5e-3 * scale
 
 
 def test_sequence_singular_type_e_phases_100():
