@@ -14,8 +14,8 @@ Signal flow of :func:`controller_step`, every sampling period ``T_s`` (``docs/co
    the 50 Hz + 100 Hz notch cascade; six PI regulators give ``P_t*``, ``P_{a->b}*``,
    ``P_{a->c}*`` and ``P_{u->l}^k*``.
 5. **DC additive current references** ``I_sum^kDC* = (P_ac^k + P_t*/3 + dP^k) / U_dc`` with the
-   notch-filtered per-phase AC power ``P_ac^k = <u_diff^k i_s^k>`` and the zero-sum horizontal
-   distribution ``dP``.
+   per-phase AC power ``P_ac^k = Re(U_diff^k conj(I_s^k))`` from the extracted sequence phasors
+   and the zero-sum horizontal distribution ``dP``.
 6. **U_diff^0DC** (Methods 1-4): PI (paper gains) on the unregulated estimate
    ``-sum_k P_{u->l}^k* / (2 sum_k I_sum^kDC*)``, saturated at the bound that keeps the arm
    references in ``[0, v_Csum]``. Method 0: zero.
@@ -101,7 +101,6 @@ STATE, STATE_SIZE = _layout([
     ("ac_0", _PIR2_SSIZE), ("ac_1", _PIR2_SSIZE), ("ac_2", _PIR2_SSIZE),
     ("nf_Et", _NOTCH_SSIZE), ("nf_Eab", _NOTCH_SSIZE), ("nf_Eac", _NOTCH_SSIZE),
     ("nf_Eul0", _NOTCH_SSIZE), ("nf_Eul1", _NOTCH_SSIZE), ("nf_Eul2", _NOTCH_SSIZE),
-    ("nf_P0", _NOTCH_SSIZE), ("nf_P1", _NOTCH_SSIZE), ("nf_P2", _NOTCH_SSIZE),
     ("pi_Et", 1), ("pi_Eab", 1), ("pi_Eac", 1), ("pi_Eul", 3), ("pi_u0", 1),
     ("u0", 1), ("om_timer", 1), ("udiff", 3),
 ])
@@ -125,7 +124,6 @@ STATE_NF_ET = STATE["nf_Et"][0]
 STATE_NF_EAB = STATE["nf_Eab"][0]
 STATE_NF_EAC = STATE["nf_Eac"][0]
 STATE_NF_EUL0 = STATE["nf_Eul0"][0]
-STATE_NF_P0 = STATE["nf_P0"][0]
 STATE_PI_ET = STATE["pi_Et"][0]
 STATE_PI_EAB = STATE["pi_Eab"][0]
 STATE_PI_EAC = STATE["pi_Eac"][0]
@@ -410,9 +408,6 @@ def controller_initial_state(
     sos_preset_dc(sv("nf_Et"), pv("notch"), 6.0 * ss.E_mean)
     for name in ("nf_Eab", "nf_Eac", "nf_Eul0", "nf_Eul1", "nf_Eul2"):
         sos_preset_dc(sv(name), pv("notch"), 0.0)
-    P_ph = (ss.U_diff * np.conj(ss.I_s)).real
-    for k in range(3):
-        sos_preset_dc(sv(f"nf_P{k}"), pv("notch"), P_ph)
     Ra = params.R_arm + params.N * params.R_on
     pi_preset(sv("pi_Et"), pv("pi_Et"), 6.0 * Ra * ss.I_dc**2)
     # u_diff* of the virtual previous sample (used by the AC power feed-forward)
@@ -499,6 +494,7 @@ def controller_step(cs, cp, meas, t, out):
                ud[0], ud[1], ud[2], theta, tmp)
     Ud_p = complex(tmp[0], tmp[1])
     Ud_n = complex(tmp[2], tmp[3])
+    Ud_0 = complex(tmp[4], tmp[5])
 
     # ---- 4. energies, notch filters and the six energy regulators
     E = meas[31:37]
@@ -529,10 +525,20 @@ def controller_step(cs, cp, meas, t, out):
 
     # ---- 5. DC additive current references
     P_ph = np.zeros(3)
-    # power leaving each leg through its AC terminal, <u_diff^k i_s^k>, 50/100 Hz notched
+    # average power leaving each leg through its AC terminal, <u_diff^k i_s^k> =
+    # Re(U_diff^k conj(I_s^k)), from the extracted sequence phasors: a notch filter on the
+    # instantaneous product would settle in ~15 ms, during which a sag's power step lands in
+    # the capacitors (0.5 pu for 15 ms is a quarter of the stored energy)
     for k in range(3):
-        o = STATE_NF_P0 + k * ns
-        P_ph[k] = sos_step(cs[o:o + ns], pn, cs[STATE_UDIFF + k] * meas[4 + k])
+        if k == 0:
+            ea = complex(1.0, 0.0)
+        elif k == 1:
+            ea = complex(_C120, -_S120)
+        else:
+            ea = complex(_C120, _S120)
+        Udk = Ud_p * ea + Ud_n * ea.conjugate() + Ud_0
+        Isk = Is_p * ea + Is_n * ea.conjugate()
+        P_ph[k] = (Udk * Isk.conjugate()).real
     dP0 = (P_ab + P_ac) / 3.0
     dP1 = (-2.0 * P_ab + P_ac) / 3.0
     dP2 = (P_ab - 2.0 * P_ac) / 3.0
