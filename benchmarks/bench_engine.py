@@ -1,0 +1,314 @@
+"""Speed benchmark of the compiled engine (issue 3, "Speed").
+
+Runs 7 simulated seconds at the paper's ratings (Table II, N = 433, dt = 20 us, T_s = 100 us,
+one-sample delay) for the arm-averaged and the per-submodule model and reports wall time,
+simulated seconds per wall second (``realtime_factor``), plant steps per second, compile time
+(cold compile and cached load, each first call vs. second call, in fresh processes) and peak
+memory; then the per-submodule cost against N. Prints a table and writes JSON
+(``benchmarks/results/engine.json``).
+
+Usage::
+
+    PYTHONPATH=src python benchmarks/bench_engine.py [--controller openloop|paper]
+        [--t-end 7] [--sweep-t-end 1] [--sweep-n 50 100 200 433 1000] [--no-compile]
+
+Open loop: the references of the phasor steady state have no energy or circulating-current
+control, so the small O(dt) biases of the sampled modulator (``docs/validation.md``, check 4)
+would charge the arms until the solver guard stops the run after about 0.8 s. The benchmark
+therefore trims the open loop before timing: the U_diff phasor is advanced by the
+modulator's delay w (dt/2 + T_s/2 + delay T_s) and then, with a few 0.3 s runs (chord
+iteration), the DC part A and the phase are corrected so that the mean DC circulating
+current equals I_dc and the stored energy does not drift. This changes only two numbers of
+the reference, not the cost of a step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from mmcsim.control.openloop import openloop_params
+from mmcsim.plant.params import MMCParams, OperatingPoint
+from mmcsim.plant.steady import steady_state
+from mmcsim.sim.engine import SimConfig, run_engine
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results" / "engine.json"
+
+
+class ControllerUnavailable(RuntimeError):
+    """The requested controller kind does not exist yet."""
+
+
+def machine_info() -> dict:
+    """Machine description: CPU model (lscpu), nproc, Python and library versions."""
+    model = platform.processor() or ""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name:"):
+                model = line.split(":", 1)[1].strip()
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    import numba
+
+    return {
+        "cpu_model": model,
+        "nproc": os.cpu_count(),
+        "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def grid_table(p: MMCParams) -> np.ndarray:
+    """Balanced rated grid, one segment."""
+    return np.array([[0.0, p.U_base, 0.0, 0.0, 0.0, 0.0, 0.0]])
+
+
+def paper_controller(p: MMCParams, cfg: SimConfig):
+    """Closed-loop controller of the paper (``ctrl_kind = 1``), once it exists.
+
+    Raises
+    ------
+    ControllerUnavailable
+        Until ``mmcsim.control.paper`` provides ``engine_arguments(params, op, cfg)``
+        returning ``(ctrl_kind, cstate, cpar, n_out, rec_names)``.
+    """
+    try:
+        from mmcsim.control import paper  # type: ignore[attr-defined]
+    except ImportError as exc:
+        raise ControllerUnavailable(
+            "controller 'paper' (ctrl_kind=1) is not available yet: mmcsim.control.paper "
+            "does not exist"
+        ) from exc
+    fn = getattr(paper, "engine_arguments", None)
+    if fn is None:
+        raise ControllerUnavailable(
+            "mmcsim.control.paper has no engine_arguments(params, op, cfg); adapt "
+            "benchmarks/bench_engine.py::paper_controller to its interface"
+        )
+    return fn(p, OperatingPoint(), cfg)
+
+
+def _openloop_run(p, cfg, A, U_diff, t_end=None):
+    c = cfg if t_end is None else replace(cfg, t_end=t_end)
+    return run_engine(p, c, grid_table(p), 0, np.zeros(1),
+                      openloop_params(p.omega, A, U_diff), 8, [], raise_on_bound=False)
+
+
+def _drift(p, cfg, ss, A, phi, t_trim):
+    """Mean DC-current error (relative) and stored-energy slope (W) over the last half."""
+    out = _openloop_run(p, cfg, A, ss.U_diff * np.exp(1j * phi), t_end=t_trim)
+    rec, names = out.rec, out.rec_names
+    half = rec.shape[0] // 2
+    i0 = names.index("i_arm[0]")
+    ia = rec[half:, i0:i0 + 6]
+    ic = 0.5 * (ia[:, :3] + ia[:, 3:]).mean()
+    e0 = names.index("E_arm[0]")
+    slope = np.polyfit(rec[half:, 0], rec[half:, e0:e0 + 6].sum(axis=1), 1)[0]
+    return np.array([ic / ss.I_dc - 1.0, slope / p.S_n])
+
+
+def trim_openloop(p: MMCParams, cfg: SimConfig, iters: int = 3, t_trim: float = 0.3):
+    """Trim the open-loop references so that the run neither drifts nor charges the arms.
+
+    A chord (fixed-Jacobian Newton) iteration on the DC part A and the phase advance of
+    U_diff, zeroing the mean DC circulating-current error and the slope of the stored energy
+    over the second half of short runs; the Jacobian comes from finite differences.
+
+    Parameters
+    ----------
+    p : MMCParams
+        Plant.
+    cfg : SimConfig
+        Engine settings of the timed run.
+    iters : int
+        Number of chord iterations.
+    t_trim : float
+        Length of each trim run in s.
+
+    Returns
+    -------
+    A, U_diff : float, complex
+        Trimmed DC part and differential voltage phasor.
+    info : dict
+        Residual DC-current error (relative) and energy slope (W) of the last trim run.
+    """
+    ss = steady_state(p, OperatingPoint())
+    x = np.array([ss.A, p.omega * (0.5 * cfg.dt + 0.5 * cfg.T_s
+                                   + cfg.delay_samples * cfg.T_s)])
+    h = np.array([20.0, 2e-3])
+    # the Jacobian from the arm-averaged model (smooth); the NLC quantisation of the
+    # per-submodule model makes its finite differences unreliable
+    avg = replace(cfg, model="averaged")
+    f = _drift(p, avg, ss, x[0], x[1], t_trim)
+    J = np.empty((2, 2))
+    for j in range(2):
+        xj = x.copy()
+        xj[j] += h[j]
+        J[:, j] = (_drift(p, avg, ss, xj[0], xj[1], t_trim) - f) / h[j]
+    if cfg.model != "averaged":
+        for _ in range(iters):  # converge on the averaged model first
+            x = x - np.linalg.solve(J, f)
+            f = _drift(p, avg, ss, x[0], x[1], t_trim)
+        f = _drift(p, cfg, ss, x[0], x[1], t_trim)
+    for _ in range(iters):
+        x = x - np.linalg.solve(J, f)
+        f = _drift(p, cfg, ss, x[0], x[1], t_trim)
+    info = {"A_shift_V": float(x[0] - ss.A), "phase_advance_rad": float(x[1]),
+            "i_dc_error": float(f[0]), "energy_slope_W": float(f[1] * p.S_n)}
+    return float(x[0]), ss.U_diff * np.exp(1j * x[1]), info
+
+
+def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
+    """Time one run (kernels already compiled) and measure its peak memory."""
+    if controller == "paper":
+        ctrl_kind, cstate, cpar, n_out, names = paper_controller(p, cfg)
+        trim = {}
+    else:
+        A, Ud, trim = trim_openloop(p, cfg)
+        ctrl_kind, cstate, cpar, n_out, names = 0, np.zeros(1), openloop_params(
+            p.omega, A, Ud), 8, []
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    out = run_engine(p, cfg, grid_table(p), ctrl_kind, cstate, cpar, n_out, names,
+                     raise_on_bound=False)
+    wall_total = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    n_steps = int(round(out.stop_time / cfg.dt))
+    e0 = out.rec_names.index("E_arm[0]")
+    Et = out.rec[:, e0:e0 + 6].sum(axis=1)
+    return {
+        "model": cfg.model,
+        "N": p.N,
+        "t_end": cfg.t_end,
+        "simulated_s": out.stop_time,
+        "status": out.status_text,
+        "wall_s": out.wall_time,
+        "wall_s_incl_python": wall_total,
+        "realtime_factor": out.stop_time / out.wall_time,
+        "steps_per_s": n_steps / out.wall_time,
+        "us_per_step": 1e6 * out.wall_time / n_steps,
+        "peak_traced_MB": peak / 2**20,
+        "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "record_MB": out.rec.nbytes / 2**20,
+        "E_t_end_over_start": float(Et[-1] / Et[0]) if Et.size else float("nan"),
+        "trim": trim,
+    }
+
+
+def compile_probe(model: str) -> None:
+    """Child process: time the first and the second call of a short run, print JSON."""
+    p = MMCParams()
+    ss = steady_state(p, OperatingPoint())
+    cfg = SimConfig(model=model, t_end=0.01)
+    res = {}
+    for label in ("first_call_s", "second_call_s"):
+        t0 = time.perf_counter()
+        run_engine(p, cfg, grid_table(p), 0, np.zeros(1),
+                   openloop_params(p.omega, ss.A, ss.U_diff), 8, [])
+        res[label] = time.perf_counter() - t0
+    print(json.dumps(res))
+
+
+def measure_compile(model: str) -> dict:
+    """Cold compile (empty NUMBA_CACHE_DIR) and cached load, each in a fresh process."""
+    res = {}
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, cache in (("cold", tmp), ("cached", None)):
+            e = dict(env)
+            if cache is not None:
+                e["NUMBA_CACHE_DIR"] = cache
+            else:
+                e.pop("NUMBA_CACHE_DIR", None)
+            out = subprocess.run([sys.executable, __file__, "--_compile-probe", model],
+                                 capture_output=True, text=True, env=e, check=True)
+            res[label] = json.loads(out.stdout.strip().splitlines()[-1])
+    return res
+
+
+def main(argv=None) -> int:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--controller", choices=("openloop", "paper"), default="openloop")
+    ap.add_argument("--t-end", type=float, default=7.0, help="simulated s per model")
+    ap.add_argument("--sweep-t-end", type=float, default=1.0,
+                    help="simulated s per N of the per-submodule sweep")
+    ap.add_argument("--sweep-n", type=int, nargs="*", default=[50, 100, 200, 433, 1000])
+    ap.add_argument("--no-compile", action="store_true", help="skip the compile-time probes")
+    ap.add_argument("--output", type=Path, default=RESULTS)
+    ap.add_argument("--_compile-probe", dest="probe", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.probe:
+        compile_probe(args.probe)
+        return 0
+
+    p = MMCParams()
+    base = SimConfig(t_end=args.t_end)
+    try:
+        if args.controller == "paper":
+            paper_controller(p, base)
+    except ControllerUnavailable as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    result = {"machine": machine_info(), "controller": args.controller,
+              "config": {"dt": base.dt, "T_s": base.T_s, "rec_dt": base.rec_dt,
+                         "delay_samples": base.delay_samples, "balancing": "every T_s",
+                         "sorting": True},
+              "compile": {}, "models": {}, "submodule_vs_N": []}
+    if not args.no_compile:
+        for model in ("averaged", "submodule"):
+            result["compile"][model] = measure_compile(model)
+    # warm up in this process (loads the cache)
+    for model in ("averaged", "submodule"):
+        _openloop_run(p, replace(base, model=model), steady_state(p, OperatingPoint()).A,
+                      steady_state(p, OperatingPoint()).U_diff, t_end=0.001)
+    for model in ("averaged", "submodule"):
+        result["models"][model] = timed_run(p, replace(base, model=model), args.controller)
+    for n in args.sweep_n:
+        pn = MMCParams(N=n)
+        r = timed_run(pn, replace(base, model="submodule", t_end=args.sweep_t_end),
+                      args.controller)
+        result["submodule_vs_N"].append(r)
+
+    print(f"machine: {result['machine']['cpu_model']}, nproc {result['machine']['nproc']}, "
+          f"numba {result['machine']['numba']}; controller {args.controller}")
+    for model, c in result["compile"].items():
+        print(f"compile {model:9s}: cold first {c['cold']['first_call_s']:.2f} s, second "
+              f"{c['cold']['second_call_s']:.3f} s; cached first "
+              f"{c['cached']['first_call_s']:.2f} s, second {c['cached']['second_call_s']:.3f} s")
+    hdr = (f"{'model':9s} {'N':>5s} {'sim s':>6s} {'wall s':>7s} {'x real':>7s} "
+           f"{'steps/s':>9s} {'us/step':>8s} {'peakMB':>7s} {'rssMB':>7s} {'E_end/E0':>8s} status")
+    print(hdr)
+    rows = list(result["models"].values()) + result["submodule_vs_N"]
+    for r in rows:
+        print(f"{r['model']:9s} {r['N']:5d} {r['simulated_s']:6.2f} {r['wall_s']:7.3f} "
+              f"{r['realtime_factor']:7.2f} {r['steps_per_s']:9.0f} {r['us_per_step']:8.3f} "
+              f"{r['peak_traced_MB']:7.1f} {r['peak_rss_MB']:7.0f} "
+              f"{r['E_t_end_over_start']:8.3f} {r['status']}")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
