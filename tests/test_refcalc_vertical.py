@@ -370,3 +370,25 @@ def test_kernel_callable_from_numba():
 
 def test_rcond_documented_value():
     assert 0 < RCOND < 1e-6
+
+
+def test_simp_matrices_Z_rows_phase_b_c_sign_misprint():
+    """eq:Pu_l_b_simp / Pu_l_c_simp: the off-diagonal Z_arm entries carry -+2pi/3 with the wrong
+    sign; the identity (and eq:Pu_l_b before substitution) gives the opposite sign."""
+    for k, sgn in ((1, 1.0), (2, -1.0)):  # phase b: printed +2pi/3 in (3,2); phase c: -2pi/3
+        Z, Isp, Isn = 0.01 + 0.15j, rc(), rc()
+        Isum_n, Isum_p = rc(), rc()
+        rho, Za = np.angle(Z), abs(Z)
+        # identity: Z_arm term of P^k for I_s+ with I_sum- only, and I_s- with I_sum+ only
+        t32 = vertical_power_phase(0j, -2 * Z * phase_phasor(0j, Isum_n, k), 0j,
+                                   phase_phasor(Isp, 0j, k), 0.0, 0.0)
+        t41 = vertical_power_phase(0j, -2 * Z * phase_phasor(Isum_p, 0j, k), 0j,
+                                   phase_phasor(0j, Isn, k), 0.0, 0.0)
+        ang32 = rho + np.angle(Isum_n) - np.angle(Isp)
+        ang41 = rho + np.angle(Isum_p) - np.angle(Isn)
+        mag32, mag41 = Za * abs(Isp) * abs(Isum_n), Za * abs(Isn) * abs(Isum_p)
+        printed32 = -mag32 * np.cos(ang32 + sgn * TWO_PI_3)
+        printed41 = -mag41 * np.cos(ang41 - sgn * TWO_PI_3)
+        assert t32 == pytest.approx(-mag32 * np.cos(ang32 - sgn * TWO_PI_3))
+        assert t41 == pytest.approx(-mag41 * np.cos(ang41 + sgn * TWO_PI_3))
+        assert abs(t32 - printed32) > 1e-6 and abs(t41 - printed41) > 1e-6
