@@ -102,7 +102,7 @@ STATE, STATE_SIZE = _layout([
     ("nf_Et", _NOTCH_SSIZE), ("nf_Eab", _NOTCH_SSIZE), ("nf_Eac", _NOTCH_SSIZE),
     ("nf_Eul0", _NOTCH_SSIZE), ("nf_Eul1", _NOTCH_SSIZE), ("nf_Eul2", _NOTCH_SSIZE),
     ("pi_Et", 1), ("pi_Eab", 1), ("pi_Eac", 1), ("pi_Eul", 3), ("pi_u0", 1),
-    ("u0", 1), ("om_timer", 1), ("udiff", 3),
+    ("u0", 1), ("om_timer", 1), ("udiff", 3), ("lim_prev", 1),
 ])
 
 PAR, PAR_SIZE = _layout([
@@ -132,6 +132,7 @@ STATE_PI_U0 = STATE["pi_u0"][0]
 STATE_U0 = STATE["u0"][0]
 STATE_OM_TIMER = STATE["om_timer"][0]
 STATE_UDIFF = STATE["udiff"][0]
+STATE_LIM_PREV = STATE["lim_prev"][0]
 PAR_SEQ = PAR["seq"][0]
 PAR_PLL = PAR["pll"][0]
 PAR_CC = PAR["cc"][0]
@@ -239,8 +240,8 @@ class ControlConfig:
     vertical_control: bool = True
     feedforward_zero_sequence: bool = True
     protection: bool = True
-    v_sm_max: float = 1.3
-    v_arm_min: float = 0.7
+    v_sm_max: float = 1.4
+    v_arm_min: float = 0.5
     i_arm_max: float = 2.0
     om_margin: float = 0.02
     om_time: float = 0.02
@@ -405,9 +406,20 @@ def controller_initial_state(
     pir_preset(sv("cc_b"), pv("cc"), 0.0, np.array([-1j * Y]), 0.0)
     for k in range(3):
         pir_preset(sv(f"ac_{k}"), pv("ac"), 0.0, np.array([0j, 0j]), 0.0)
-    sos_preset_dc(sv("nf_Et"), pv("notch"), 6.0 * ss.E_mean)
-    for name in ("nf_Eab", "nf_Eac", "nf_Eul0", "nf_Eul1", "nf_Eul2"):
-        sos_preset_dc(sv(name), pv("notch"), 0.0)
+    # notch filters: preset to the mean, then run them over 0.2 s of the analytic steady-state
+    # energy ripple before t = 0, so that their outputs start settled (no start-up transient)
+    tw = -T * np.arange(int(round(0.2 / T)), 0, -1)
+    Ew = ss.arm_energies(tw)
+    legs = Ew[:, 0:3] + Ew[:, 3:6]
+    signals = {
+        "nf_Et": Ew.sum(axis=1), "nf_Eab": legs[:, 0] - legs[:, 1],
+        "nf_Eac": legs[:, 0] - legs[:, 2],
+        "nf_Eul0": Ew[:, 0] - Ew[:, 3], "nf_Eul1": Ew[:, 1] - Ew[:, 4],
+        "nf_Eul2": Ew[:, 2] - Ew[:, 5],
+    }
+    for name, x in signals.items():
+        sos_preset_dc(sv(name), pv("notch"), float(np.mean(x)))
+        _run_sos(sv(name), pv("notch"), x)
     Ra = params.R_arm + params.N * params.R_on
     pi_preset(sv("pi_Et"), pv("pi_Et"), 6.0 * Ra * ss.I_dc**2)
     # u_diff* of the virtual previous sample (used by the AC power feed-forward)
@@ -415,6 +427,12 @@ def controller_initial_state(
         D = ss.U_diff * np.exp(1j * (th_prev + [0.0, -2 * np.pi / 3, 2 * np.pi / 3][k]))
         sv("udiff")[k] = _SQ2 * D.real
     return st
+
+
+@njit(cache=True)
+def _run_sos(state, par, x):
+    for v in x:
+        sos_step(state, par, v)
 
 
 @njit(cache=True)
@@ -519,9 +537,16 @@ def controller_step(cs, cp, meas, t, out):
                    -Eac_f)
     P_ul = np.zeros(3)
     if cp[s0 + K_VERT_ON] > 0.5:
+        frozen = cs[STATE_LIM_PREV] > 0.5
         for k in range(3):
-            P_ul[k] = pi_step(cs[STATE_PI_EUL + k:STATE_PI_EUL + k + 1],
-                              cp[PAR_PI_EUL:PAR_PI_EUL + PI_PAR_SIZE], -Eul_f[k])
+            o = STATE_PI_EUL + k
+            if frozen:
+                # anti-windup: while the AC additive references are at their limit the
+                # vertical integrators hold (conditional integration)
+                P_ul[k] = cp[PAR_PI_EUL] * (-Eul_f[k]) + cs[o]
+            else:
+                P_ul[k] = pi_step(cs[o:o + 1], cp[PAR_PI_EUL:PAR_PI_EUL + PI_PAR_SIZE],
+                                  -Eul_f[k])
 
     # ---- 5. DC additive current references
     P_ph = np.zeros(3)
@@ -568,6 +593,7 @@ def controller_step(cs, cp, meas, t, out):
         u0 = u0_pi_step(cs[STATE_PI_U0:STATE_PI_U0 + 1], cp[s0 + K_U0_KP], cp[s0 + K_U0_KI],
                         T, e0, -U0max, U0max)
     cs[STATE_U0] = u0
+    cs[STATE_LIM_PREV] = res[4]
     Isum_p = complex(res[0], res[1])
     Isum_n = complex(res[2], res[3])
 

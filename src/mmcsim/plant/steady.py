@@ -41,6 +41,12 @@ class SteadyState:
         Capacitor voltage sums at t = 0.
     E_mean : float
         Mean arm energy the ripple is built around, J.
+    T : float
+        Fundamental period, s.
+    t_ripple : ndarray, shape (n,)
+        Time grid over one period [0, T].
+    E_ripple : ndarray, shape (6, n)
+        Zero-mean arm energy ripple on ``t_ripple`` (J).
     """
 
     U_g: complex
@@ -51,6 +57,15 @@ class SteadyState:
     i_arm0: np.ndarray
     vsum0: np.ndarray
     E_mean: float
+    T: float = 0.02
+    t_ripple: np.ndarray = None  # type: ignore[assignment]
+    E_ripple: np.ndarray = None  # type: ignore[assignment]
+
+    def arm_energies(self, t: np.ndarray | float) -> np.ndarray:
+        """Steady-state arm energies at time(s) ``t`` (periodic), shape ``(..., 6)``, in J."""
+        tt = np.mod(np.asarray(t, dtype=float), self.T)
+        return self.E_mean + np.stack(
+            [np.interp(tt, self.t_ripple, self.E_ripple[j]) for j in range(6)], axis=-1)
 
 
 def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> SteadyState:
@@ -93,6 +108,7 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
     E_mean = params.E_arm_nom
     i_arm0 = np.zeros(6)
     vsum0 = np.zeros(6)
+    E_rip = np.zeros((6, n + 1))
     for k in range(3):
         D = phase_phasor(U_diff, 0j, k)
         Ik = phase_phasor(I_s, 0j, k)
@@ -104,8 +120,9 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
             pw = u * i
             E = np.concatenate(([0.0], np.cumsum(0.5 * (pw[1:] + pw[:-1]) * np.diff(t))))
             E -= np.trapezoid(E, t) / T  # zero-mean ripple
+            E_rip[arm] = E
             Et0 = np.interp(t0 % T, t, E)
             vsum0[arm] = math.sqrt(2.0 * (E_mean + Et0) / params.C_arm)
             i_arm0[arm] = I_dc - sign * math.sqrt(2.0) * (Ik * np.exp(1j * w * t0)).real / 2.0
     return SteadyState(U_g=U_g, I_s=I_s, U_diff=U_diff, I_dc=I_dc, A=A, i_arm0=i_arm0,
-                       vsum0=vsum0, E_mean=E_mean)
+                       vsum0=vsum0, E_mean=E_mean, T=T, t_ripple=t, E_ripple=E_rip)

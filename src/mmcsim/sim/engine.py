@@ -136,6 +136,7 @@ def run_engine(
     initial: tuple | None = None,
     attrs: dict | None = None,
     raise_on_bound: bool = True,
+    progress=None,
 ) -> RunOutput:
     """Run the compiled loop.
 
@@ -163,6 +164,8 @@ def run_engine(
         Extra attributes stored with the result.
     raise_on_bound : bool
         Raise :class:`SimulationError` when the state leaves its bounds.
+    progress : callable, optional
+        ``progress(t_done, t_end)`` is called after each of about 50 chunks of the run.
 
     Returns
     -------
@@ -187,15 +190,26 @@ def run_engine(
     i_abort = cfg.i_abort if cfg.i_abort is not None else 20.0 * math.sqrt(2.0) * params.I_base
     status = np.zeros(4, dtype=np.int64)
     last = np.zeros(13)
+    zoh = np.zeros(2 * n_out + 1)
+    args_plant = (Minv, R6, params.R_s, params.R_dc, params.U_dc, params.omega, params.C_arm,
+                  params.N, np.ascontiguousarray(grid_schedule, dtype=np.float64), i6, vsum6,
+                  vsm, Csm, order, ctrl_kind, cstate, cpar, n_out, rec, i_abort,
+                  cfg.v_abort_factor * params.U_dc, status, last, zoh)
+    head = (cfg.dt, 0.0, ctrl_every, bal_every, rec_every, cfg.delay_samples,
+            0 if cfg.model == "averaged" else 1, cfg.sorting)
     t0 = time.perf_counter()
-    run_loop(
-        n_steps, cfg.dt, 0.0, ctrl_every, bal_every, rec_every, cfg.delay_samples,
-        0 if cfg.model == "averaged" else 1, cfg.sorting,
-        Minv, R6, params.R_s, params.R_dc, params.U_dc, params.omega, params.C_arm, params.N,
-        np.ascontiguousarray(grid_schedule, dtype=np.float64), i6, vsum6, vsm, Csm, order,
-        ctrl_kind, cstate, cpar, n_out,
-        rec, i_abort, cfg.v_abort_factor * params.U_dc, status, last,
-    )
+    # chunks of whole controller periods, so that the ZOH state carries over exactly
+    chunk = n_steps if progress is None else max(ctrl_every, (n_steps // 50) // ctrl_every
+                                                    * ctrl_every)
+    step, ir = 0, 0
+    while True:
+        stop = min(n_steps, step + chunk)
+        run_loop(stop, *head, *args_plant, step, ir)
+        step, ir = int(status[1]), int(status[2])
+        if progress is not None:
+            progress(step * cfg.dt, cfg.t_end)
+        if status[0] != 0 or step >= n_steps:
+            break
     wall = time.perf_counter() - t0
     code = int(status[0])
     out = RunOutput(

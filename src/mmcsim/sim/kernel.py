@@ -143,10 +143,13 @@ def run_loop(
     Minv, R6, R_s, R_dc, U_dc, omega, C_arm, N,
     sched, i6, vsum6, vsm, Csm, order,
     ctrl_kind, cstate, cpar, n_out,
-    rec, i_abort, v_abort, status, last_state,
+    rec, i_abort, v_abort, status, last_state, zoh, step0, ir0,
 ):
-    """Run ``n_steps`` plant steps; see :mod:`mmcsim.sim.engine` for the meaning of arguments.
+    """Run plant steps ``step0 .. n_steps-1``; see :mod:`mmcsim.sim.engine` for the arguments.
 
+    The loop can be called in chunks (for a progress bar): ``zoh`` (float64[2*n_out + 1])
+    carries the held and the pending controller outputs and a "first call" flag between
+    chunks, ``step0`` is the first step of this chunk and ``ir0`` the next record row.
     ``status`` (int64[4]) returns [code, steps done, records written, trip cause];
     ``last_state`` (float64[13]) returns [t, i6, vsum6] at the stop.
     """
@@ -155,8 +158,8 @@ def run_loop(
     ug = np.zeros(3)
     meas = np.zeros(39)
     out = np.zeros(n_out)
-    held = np.zeros(n_out)  # ZOH: references applied to the plant
-    pending = np.zeros(n_out)  # one-sample computation delay buffer
+    held = zoh[0:n_out]  # ZOH: references applied to the plant
+    pending = zoh[n_out:2 * n_out]  # one-sample computation delay buffer
     u6 = np.zeros(6)
     S6 = np.zeros(6)
     m6 = np.zeros(6)
@@ -177,12 +180,12 @@ def run_loop(
     sruns = np.zeros(N + 2, dtype=np.int64)
     n_rec = rec.shape[0]
     n_rec_cols = rec.shape[1]
-    ir = 0
+    ir = ir0
     code = 0
     cause = 0
-    step = 0
-    first = True
-    for step in range(n_steps):
+    step = step0
+    first = zoh[2 * n_out] < 0.5
+    for step in range(step0, n_steps):
         t = t0 + step * dt
         # ---------------- controller (every T_s), ZOH and optional one-sample delay
         if step % ctrl_every == 0:
@@ -197,6 +200,7 @@ def run_loop(
                     held[j] = out[j]
                     pending[j] = out[j]
                 first = False
+                zoh[2 * n_out] = 1.0
             else:
                 for j in range(n_out):
                     held[j] = pending[j]

@@ -27,6 +27,7 @@ def simulate(
     grid: GridSchedule | None = None,
     attrs: dict | None = None,
     raise_on_bound: bool = True,
+    progress=None,
 ) -> xr.Dataset:
     """Run one closed-loop simulation from the steady state of the operating point.
 
@@ -47,6 +48,8 @@ def simulate(
     raise_on_bound : bool
         Raise :class:`mmcsim.sim.engine.SimulationError` on a numerical blow-up (otherwise the
         dataset records it in ``attrs["status"]``).
+    progress : callable, optional
+        ``progress(t_done, t_end)``, called about 50 times during the run.
 
     Returns
     -------
@@ -70,6 +73,6 @@ def simulate(
         params, sim, grid.voltage_table(), CTRL_PAPER, cstate, cpar, N_OUT, list(REC_NAMES),
         op=op, initial=initial_plant_state(params, ss, sim.model),
         attrs={"control": control.__dict__, "grid": repr(grid), **(attrs or {})},
-        raise_on_bound=raise_on_bound,
+        raise_on_bound=raise_on_bound, progress=progress,
     )
     return to_dataset(out, params.N)
