@@ -1,0 +1,132 @@
+"""Per-run fault metrics of the comparison table (one implementation, used by reproduce and sweeps).
+
+All energy figures are relative to the nominal arm energy ``E_arm,n = 1/2 (C_SM/N) U_dc^2`` and
+use the controller's notch-filtered energies (the 50/100 Hz ripple removed), so they measure
+imbalance, not ripple. Column names (stable, documented in ``docs/reproduction.md``):
+
+- ``tripped`` (bool), ``trip_time_s`` (absolute time, NaN if none), ``trip_cause`` (str),
+  ``status`` (completed / tripped / numerical or physical bound violated);
+- ``peak_E_ul_rel``: max over phases and time of |E_{u->l}^k| from fault inception to the end;
+- ``peak_E_ab_rel``, ``peak_E_ac_rel``: same for the horizontal energies;
+- ``drift_at_clear_rel``: max over phases of the mean |E_{u->l}^k| over the last
+  ``drift_window`` seconds before clearance; ``sustained_drift``: that value above
+  ``drift_threshold``;
+- ``U0_saturated_s``: time during which |U_diff^0DC| sits at its bound (bound > 0);
+- ``recovery_time_s``: time after clearance until every filtered energy deviation stays below
+  ``recovery_threshold`` until the end (NaN if never, or if the run tripped);
+- ``v_sm_max_pu``, ``v_sm_min_pu``: extreme submodule voltages in pu of U_dc/N;
+- ``i_arm_max_pu``: peak arm current in pu of sqrt(2) I_base;
+- ``I_sum_ac_limited_s``: time the AC additive current references spent at their limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import xarray as xr
+
+METRIC_COLUMNS = (
+    "status", "tripped", "trip_time_s", "trip_cause", "peak_E_ul_rel", "peak_E_ab_rel",
+    "peak_E_ac_rel", "drift_at_clear_rel", "sustained_drift", "U0_saturated_s",
+    "recovery_time_s", "v_sm_max_pu", "v_sm_min_pu", "i_arm_max_pu", "I_sum_ac_limited_s",
+)
+
+
+def _params_from_attrs(ds: xr.Dataset) -> dict:
+    return json.loads(ds.attrs["config_json"])["params"]
+
+
+def run_metrics(
+    ds: xr.Dataset,
+    t_start: float | None = None,
+    t_clear: float | None = None,
+    drift_window: float = 0.2,
+    drift_threshold: float = 0.05,
+    recovery_threshold: float = 0.02,
+) -> dict:
+    """Compute the comparison-table metrics of one run.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Result of :func:`mmcsim.sim.simulate.simulate` (or ``Scenario.run``).
+    t_start, t_clear : float, optional
+        Fault inception and clearance (default: from the dataset attributes).
+    drift_window : float
+        Window before clearance for the drift figure, s.
+    drift_threshold : float
+        Drift above this (relative) counts as sustained.
+    recovery_threshold : float
+        Relative energy deviation defining recovery.
+
+    Returns
+    -------
+    dict
+        Keys :data:`METRIC_COLUMNS`.
+    """
+    from mmcsim.plant.params import MMCParams
+
+    pd_ = _params_from_attrs(ds)
+    kw = {k: v for k, v in pd_.items() if k in MMCParams.__dataclass_fields__}
+    for k in ("z_s_pu", "z_arm_pu"):
+        kw[k] = complex(*kw[k])
+    kw["arm_z_dev"] = tuple(kw["arm_z_dev"])
+    p = MMCParams(**kw)
+    En = p.E_arm_nom
+    t = ds.time.values
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if t_start is None:
+        t_start = float(ds.attrs.get("fault_t_start_s", -1.0))
+    if t_clear is None:
+        t_clear = float(ds.attrs.get("fault_t_clear_s", -1.0))
+    if t_start < 0:
+        t_start = float(t[0]) if t.size else 0.0
+    tripped = bool(int(ds.attrs.get("tripped", 0)))
+    status = str(ds.attrs.get("status", ""))
+    stop = float(ds.attrs.get("stop_time_s", t[-1] if t.size else 0.0))
+    after = t >= t_start
+    Eul = np.abs(ds["E_ul_f"].values) / En
+    Eab = np.abs(ds["E_ab_f"].values) / En
+    Eac = np.abs(ds["E_ac_f"].values) / En
+
+    def peak(x):
+        sel = x[after]
+        return float(np.nanmax(sel)) if sel.size else math.nan
+
+    win = (t >= t_clear - drift_window) & (t < t_clear) if t_clear > 0 else np.zeros_like(after)
+    if win.any() and stop >= t_clear:
+        drift = float(np.max(np.mean(Eul[win], axis=0)))
+    else:
+        drift = math.nan
+    u0 = np.abs(ds["U0dc"].values)
+    u0max = ds["U0dc_max"].values
+    sat = (u0max > 0) & (u0 >= 0.99 * u0max)
+    rec = math.nan
+    if not tripped and t_clear > 0 and stop > t_clear:
+        dev = np.maximum(np.max(Eul, axis=1), np.maximum(Eab, Eac))
+        post = t >= t_clear
+        bad = np.nonzero(post & (dev > recovery_threshold))[0]
+        if bad.size == 0:
+            rec = 0.0
+        elif bad[-1] < t.size - 1:
+            rec = float(t[bad[-1] + 1] - t_clear)
+    vsm_n = p.U_dc / p.N
+    return {
+        "status": status,
+        "tripped": tripped,
+        "trip_time_s": stop if tripped else math.nan,
+        "trip_cause": str(ds.attrs.get("trip_cause", "")),
+        "peak_E_ul_rel": peak(np.max(Eul, axis=1)),
+        "peak_E_ab_rel": peak(Eab),
+        "peak_E_ac_rel": peak(Eac),
+        "drift_at_clear_rel": drift,
+        "sustained_drift": bool(drift > drift_threshold) if math.isfinite(drift) else False,
+        "U0_saturated_s": float(np.sum(sat) * dt),
+        "recovery_time_s": rec,
+        "v_sm_max_pu": float(np.nanmax(ds["v_max"].values) / vsm_n),
+        "v_sm_min_pu": float(np.nanmin(ds["v_min"].values) / vsm_n),
+        "i_arm_max_pu": float(np.nanmax(np.abs(ds["i_arm"].values)) / (math.sqrt(2) * p.I_base)),
+        "I_sum_ac_limited_s": float(np.sum(ds["refcalc_limited"].values > 0.5) * dt),
+    }
