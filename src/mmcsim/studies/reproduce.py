@@ -1,0 +1,289 @@
+"""``mmcsim reproduce``: the paper's whole comparison in one command.
+
+Runs every scenario of :mod:`mmcsim.studies.paper` for Methods 0-4 (the deviation cases for
+Method 4 only, as in the paper) in parallel over the machine's cores, stores each run as
+netCDF, and writes into the output folder:
+
+- ``comparison.csv`` / ``comparison.md``: one row per method x scenario with the metrics of
+  :mod:`mmcsim.studies.metrics` beside the paper's reported outcome and the agreement;
+- the paper's figures, named after their LaTeX labels (``fig_energy_ACsing.png`` ...);
+- ``report.md``: which claims the simulation confirms, with the figures.
+
+The outcomes come from the simulation alone; the paper's are only read for the comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+from mmcsim import __version__
+from mmcsim.studies.metrics import METRIC_COLUMNS, run_metrics
+from mmcsim.studies.outcomes import agreement
+from mmcsim.studies.paper import SAG_LETTERS, TIMINGS, paper_scenario
+
+#: Scenarios whose runs are recorded finely (waveform and spectrum figures).
+FINE = {("internal_C", 4), ("internal_D_dev5", 4), ("internal_D_dev10", 4), ("ac_C", 4)}
+
+TABLE_COLUMNS = (
+    "method", "scenario", "model", "timing", *METRIC_COLUMNS, "trip_after_fault_s",
+    "p_ac_100Hz_pu", "i_dc_50Hz_pu", "paper_outcome", "paper_note", "sim_outcome",
+    "outcome_agrees", "trip_time_agrees", "wall_time_s",
+)
+
+
+def run_matrix(
+    scenarios: list[str] | None = None, methods: tuple[int, ...] = (0, 1, 2, 3, 4)
+) -> list[tuple[str, int]]:
+    """The (scenario, method) pairs of the comparison."""
+    from mmcsim.studies.paper import PAPER_SCENARIOS
+
+    names = scenarios or [s for s in PAPER_SCENARIOS if s != "rated"]
+    pairs = []
+    for s in names:
+        ms = (4,) if s.endswith("dev5") or s.endswith("dev10") else methods
+        pairs.extend((s, m) for m in ms if m in methods or s.endswith(("dev5", "dev10")))
+    return pairs
+
+
+def _spectral(ds, t0: float, t1: float) -> tuple[float, float]:
+    """100 Hz amplitude of the AC power (pu of S_n) and 50 Hz amplitude of i_dc (pu of I_dc,n)."""
+    from mmcsim.sim.metrics import harmonic_amplitudes
+
+    w = ds.sel(time=slice(t0, t1))
+    if w.time.size < 50:
+        return math.nan, math.nan
+    dt = float(np.median(np.diff(w.time.values)))
+    if dt > 2e-4:
+        return math.nan, math.nan
+    cfg = json.loads(ds.attrs["config_json"])["params"]
+    S_n, U_dc = cfg["S_n"], cfg["U_dc"]
+    p = np.sum(w["u_g"].values * w["i_s"].values, axis=1)
+    a_p = harmonic_amplitudes(p, dt, cfg["f_n"], 3)
+    a_i = harmonic_amplitudes(w["i_dc"].values, dt, cfg["f_n"], 3)
+    return float(a_p[2] / S_n), float(a_i[1] / (S_n / U_dc))
+
+
+def _run_one(job: dict) -> dict:
+    """Worker: run one scenario, save it, return its table row (top level for pickling)."""
+    scn = paper_scenario(job["scenario"], job["method"], job["model"], job["timing"],
+                         job["rec_dt"])
+    t0 = time.perf_counter()
+    ds = scn.run()
+    wall = time.perf_counter() - t0
+    m = run_metrics(ds)
+    ts, tc = scn.fault.t_start, scn.fault.t_clear
+    p100, i50 = _spectral(ds, tc - 0.5, tc)
+    row = {"method": job["method"], "scenario": job["scenario"], "model": job["model"],
+           "timing": job["timing"], **m,
+           "trip_after_fault_s": m["trip_time_s"] - ts if m["tripped"] else math.nan,
+           "p_ac_100Hz_pu": p100, "i_dc_50Hz_pu": i50, "wall_time_s": wall,
+           **agreement(m, job["scenario"], job["method"], ts)}
+    path = Path(job["run_dir"]) / f"{job['scenario']}_m{job['method']}.nc"
+    tmp = path.with_suffix(".nc.tmp")
+    ds.to_netcdf(tmp, engine="h5netcdf")
+    os.replace(tmp, path)
+    row["file"] = str(path)
+    return row
+
+
+def _warm_up() -> None:
+    # compile (or load from the disk cache) the engine once per worker
+    from mmcsim.studies.paper import paper_scenario as ps
+
+    s = ps("rated", 4, "averaged")
+    s.with_(sim={"t_end": 0.002}).run()
+
+
+def reproduce(
+    out: str | Path,
+    model: str = "submodule",
+    timing: str = "short",
+    scenarios: list[str] | None = None,
+    methods: tuple[int, ...] = (0, 1, 2, 3, 4),
+    jobs: int | None = None,
+    progress: bool = True,
+    figures: bool = True,
+) -> list[dict]:
+    """Run the comparison and write the table, figures and report into ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output folder (created).
+    model : {"submodule", "averaged"}
+        Arm model.
+    timing : {"short", "paper"}
+        Fault timing (:data:`mmcsim.studies.paper.TIMINGS`).
+    scenarios : list of str, optional
+        Subset of scenarios (default: all but ``rated``).
+    methods : tuple of int
+        Methods to run.
+    jobs : int, optional
+        Worker processes (default: the machine's cores).
+    progress : bool
+        Show a progress bar.
+    figures : bool
+        Draw the figures and the report.
+
+    Returns
+    -------
+    list of dict
+        The table rows.
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    run_dir = out / "runs"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    pairs = run_matrix(scenarios, methods)
+    base_dt = 1e-3
+    job_list = [{"scenario": s, "method": m, "model": model, "timing": timing,
+                 "rec_dt": 1e-4 if (s, m) in FINE else base_dt, "run_dir": str(run_dir)}
+                for s, m in pairs]
+    jobs = jobs or os.cpu_count() or 1
+    rows: list[dict] = []
+    bar = tqdm(total=len(job_list), desc="reproduce", unit="run",
+               disable=not progress or not sys.stderr.isatty())
+    if jobs == 1:
+        for j in job_list:
+            rows.append(_run_one(j))
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_warm_up) as ex:
+            futs = [ex.submit(_run_one, j) for j in job_list]
+            for f in as_completed(futs):
+                rows.append(f.result())
+                bar.set_postfix_str(f"{rows[-1]['scenario']} M{rows[-1]['method']}")
+                bar.update()
+    bar.close()
+    order = {p: i for i, p in enumerate(pairs)}
+    rows.sort(key=lambda r: order[(r["scenario"], r["method"])])
+    write_table(rows, out)
+    if figures:
+        from mmcsim.studies.figures import draw_all
+
+        figs = draw_all(rows, out, timing)
+        write_report(rows, out, figs, model, timing)
+    return rows
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def write_table(rows: list[dict], out: Path) -> None:
+    """Write ``comparison.csv`` and ``comparison.md`` atomically."""
+    tmp = out / "comparison.csv.tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TABLE_COLUMNS)
+        for r in rows:
+            w.writerow([_fmt(r.get(c)) for c in TABLE_COLUMNS])
+    os.replace(tmp, out / "comparison.csv")
+    cols = ("scenario", "method", "sim_outcome", "paper_outcome", "outcome_agrees",
+            "trip_after_fault_s", "trip_cause", "peak_E_ul_rel", "peak_E_ab_rel",
+            "peak_E_ac_rel", "drift_at_clear_rel", "U0_saturated_s", "recovery_time_s",
+            "v_sm_max_pu", "v_sm_min_pu")
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |")
+    tmp = out / "comparison.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, out / "comparison.md")
+
+
+def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: str) -> None:
+    """Write ``report.md``: agreement per claim, the table, the figures."""
+    n = sum(r["outcome_agrees"] is not None for r in rows)
+    agree = sum(bool(r["outcome_agrees"]) for r in rows)
+    ts, tc, te = TIMINGS[timing]
+    lines = [
+        "# mmcsim reproduction of the paper's comparison",
+        "",
+        f"mmcsim {__version__}; model `{model}`; fault at {ts} s, cleared at {tc} s, run to "
+        f"{te} s. Outcome categories: trip / drift (sustained vertical energy drift at "
+        "clearance) / survive. The explanations of the disagreements are in "
+        "`docs/reproduction.md`.",
+        "",
+        f"**Outcome agreement with the paper: {agree} of {n} cells.**",
+        "",
+        "## Outcomes (simulated / paper)",
+        "",
+    ]
+    scen = []
+    for r in rows:
+        if r["scenario"] not in scen:
+            scen.append(r["scenario"])
+    head = "| scenario | " + " | ".join(f"M{m}" for m in range(5)) + " |"
+    lines += [head, "|---|" + "---|" * 5]
+    cell = {(r["scenario"], r["method"]): r for r in rows}
+    for s in scen:
+        cs = []
+        for m in range(5):
+            r = cell.get((s, m))
+            if r is None:
+                cs.append("")
+                continue
+            mark = {True: "✓", False: "✗", None: ""}[r["outcome_agrees"]]
+            extra = ""
+            if r["sim_outcome"] == "trip":
+                extra = f" ({r['trip_after_fault_s']:.3f} s)"
+            cs.append(f"{r['sim_outcome']}{extra} / {r['paper_outcome'] or '-'} {mark}")
+        lines.append(f"| {s} | " + " | ".join(cs) + " |")
+    lines += ["", "## Figures", ""]
+    for label, path in figs.items():
+        lines += [f"### {label}", "", f"![{label}]({Path(path).name})", ""]
+    lines += ["## Full table", "", (out / "comparison.md").read_text()]
+    tmp = out / "report.md.tmp"
+    tmp.write_text("\n".join(lines))
+    os.replace(tmp, out / "report.md")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Register the ``reproduce`` options on a parser."""
+    p.add_argument("--out", default="reproduce_out", help="output folder")
+    p.add_argument("--model", default="submodule", choices=("submodule", "averaged"),
+                   help="arm model (default: submodule, as in the paper)")
+    p.add_argument("--paper-timing", action="store_true",
+                   help="fault at 2 s, cleared at 5 s, run to 7 s (default: 0.5/2.0/3.0 s)")
+    p.add_argument("--scenarios", default=None,
+                   help="comma-separated subset, e.g. ac_C,internal_C")
+    p.add_argument("--methods", default="0,1,2,3,4", help="comma-separated methods")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
+    p.add_argument("--no-figures", action="store_true", help="table only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Entry of ``mmcsim reproduce``."""
+    methods = tuple(int(x) for x in str(args.methods).split(","))
+    for m in methods:
+        if m not in (0, 1, 2, 3, 4):
+            raise ValueError(f"parameter 'methods' contains {m!r}: allowed are 0, 1, 2, 3, 4")
+    scen = args.scenarios.split(",") if args.scenarios else None
+    t0 = time.perf_counter()
+    rows = reproduce(args.out, model=args.model,
+                     timing="paper" if args.paper_timing else "short", scenarios=scen,
+                     methods=methods, jobs=args.jobs, progress=not args.quiet,
+                     figures=not args.no_figures)
+    n = sum(r["outcome_agrees"] is not None for r in rows)
+    agree = sum(bool(r["outcome_agrees"]) for r in rows)
+    print(f"mmcsim reproduce: {len(rows)} runs in {time.perf_counter() - t0:.0f} s; outcome "
+          f"agreement with the paper {agree}/{n}; results in {args.out}")
+    return 0
