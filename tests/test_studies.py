@@ -1,0 +1,141 @@
+"""Studies: regression against stored runs, robustness over random sags, the paper's robust claims."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mmcsim.studies import FaultSpec, paper_scenario, run_metrics, scenario_from_dict
+from mmcsim.studies.outcomes import agreement, paper_outcome, simulated_outcome
+from mmcsim.studies.reproduce import reproduce
+
+sys.path.insert(0, str(Path(__file__).parent))
+import regression_cases  # noqa: E402
+
+
+@pytest.mark.parametrize("case", sorted(regression_cases.CASES))
+def test_regression_against_stored_run(case):
+    """A short AC-singular C run per method against its stored netCDF reference.
+
+    Tolerance: the trip time equal to the recorded sample (1 ms) and every stored signal within
+    1e-6 of its peak magnitude. The engine is deterministic (same inputs, same numbers); the
+    tolerance only absorbs last-bit differences of floating-point libraries between machines.
+    """
+    ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
+    new = regression_cases.run(case)
+    assert new.attrs["status"] == ref.attrs["status"]
+    assert new.attrs["trip_cause"] == ref.attrs["trip_cause"]
+    assert abs(new.attrs["stop_time_s"] - ref.attrs["stop_time_s"]) <= 1e-3
+    n = min(new.time.size, ref.time.size)
+    assert abs(new.time.size - ref.time.size) <= 1
+    for v in regression_cases.SIGNALS:
+        a = new[v].values[:n]
+        b = ref[v].values[:n]
+        scale = max(float(np.nanmax(np.abs(b))), 1e-9)
+        assert float(np.nanmax(np.abs(a - b))) <= 1e-6 * scale, v
+
+
+def test_runs_are_reproducible():
+    """Same inputs, same numbers: two runs of one scenario are bit-identical."""
+    s = paper_scenario("ac_E", 3, "averaged").with_(
+        sim={"t_end": 0.3}, fault={"t_start": 0.1, "t_clear": 0.25})
+    a, b = s.run(), s.run()
+    for v in ("i_arm", "v_sum", "E_ul_f", "U0dc"):
+        np.testing.assert_array_equal(a[v].values, b[v].values)
+    assert a.attrs["scenario_json"] == b.attrs["scenario_json"]
+    assert "mmcsim_version" in a.attrs and a.attrs["mmcsim_version"]
+
+
+sag_types = st.sampled_from(list("ABCDEFG"))
+
+
+@st.composite
+def fault_specs(draw):
+    kind = draw(st.sampled_from(["bollen", "sequence", "internal_singular"]))
+    if kind == "bollen":
+        return FaultSpec(kind="bollen", sag_type=draw(sag_types),
+                         V=draw(st.floats(0.0, 1.0)), phase=draw(st.sampled_from("abc")),
+                         t_start=0.05, t_clear=0.2)
+    if kind == "internal_singular":
+        return FaultSpec(kind="internal_singular", sag_type=draw(st.sampled_from("CDEFG")),
+                         phase=draw(st.sampled_from("abc")), t_start=0.05, t_clear=0.2)
+    mag = st.floats(0.0, 1.0)
+    ang = st.floats(-math.pi, math.pi)
+    up = draw(st.floats(0.05, 1.0)) * complex(math.cos(draw(ang)), math.sin(draw(ang)))
+    un = draw(mag) * complex(math.cos(draw(ang)), math.sin(draw(ang)))
+    u0 = draw(st.floats(0.0, 0.5)) * complex(math.cos(draw(ang)), math.sin(draw(ang)))
+    return FaultSpec(kind="sequence", u_pos=up, u_neg=un, u_zero=u0, t_start=0.05,
+                     t_clear=0.2)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fault=fault_specs(), method=st.integers(0, 4))
+def test_random_sags_end_with_an_outcome(fault, method):
+    """Any sag, any method: the run ends with a recorded outcome, never NaN, exception or hang."""
+    s = paper_scenario("rated", method, "averaged").with_(sim={"t_end": 0.25}, fault=fault)
+    ds = s.run()
+    m = run_metrics(ds)
+    assert m["status"] in ("completed", "tripped", "numerical or physical bound violated")
+    if m["tripped"]:
+        assert m["trip_cause"] and 0.0 < m["trip_time_s"] <= 0.25 + 1e-9
+    stop = ds.attrs["stop_time_s"]
+    good = ds.time.values <= stop
+    for v in ("i_arm", "v_sum", "E_ul_f", "U0dc", "I_sum_pos_re"):
+        assert np.all(np.isfinite(ds[v].values[good])), v
+    assert simulated_outcome(m) in ("survive", "drift", "trip", "error")
+
+
+def test_paper_outcome_encoding():
+    assert paper_outcome("ac_C", 0).outcome == "trip"
+    assert paper_outcome("ac_G", 0).outcome == "drift"
+    assert paper_outcome("ac_E", 1).outcome == "drift"
+    assert paper_outcome("ac_D", 3).outcome == "survive"
+    assert paper_outcome("internal_C", 2).trip_window_s == (0.0, 0.1)
+    assert paper_outcome("internal_F", 3).trip_window_s == (1.0, 1.5)
+    assert paper_outcome("internal_E", 4).outcome == "survive"
+    assert paper_outcome("internal_D_dev5", 2) is None
+    m = {"status": "tripped", "tripped": True, "trip_time_s": 0.55, "sustained_drift": False}
+    a = agreement(m, "internal_C", 2, 0.5)
+    assert a["outcome_agrees"] is True and a["trip_time_agrees"] is True
+    a = agreement(m, "internal_C", 3, 0.5)
+    assert a["outcome_agrees"] is True and a["trip_time_agrees"] is False
+
+
+def test_comparison_on_averaged_model_robust_claims(tmp_path):
+    """Integration: the comparison on the arm-averaged model reproduces the paper's robust claims.
+
+    Method 0 trips in the AC-grid singular sag C; Method 2 trips in the internal singular sag C;
+    Method 4 survives both. (Short timing: fault at 0.5 s, cleared at 2.0 s.)
+    """
+    rows = reproduce(tmp_path, model="averaged", scenarios=["ac_C", "internal_C"],
+                     methods=(0, 2, 4), jobs=2, progress=False, figures=True)
+    cell = {(r["scenario"], r["method"]): r for r in rows}
+    assert cell[("ac_C", 0)]["tripped"]
+    assert cell[("internal_C", 2)]["tripped"]
+    assert not cell[("ac_C", 4)]["tripped"]
+    assert not cell[("internal_C", 4)]["tripped"]
+    assert (tmp_path / "comparison.csv").exists() and (tmp_path / "report.md").exists()
+    assert (tmp_path / "fig_energy_ACsing.png").exists()
+    header = (tmp_path / "comparison.csv").read_text().splitlines()[0].split(",")
+    for col in ("method", "scenario", "model", "tripped", "trip_time_s", "trip_cause",
+                "peak_E_ul_rel", "peak_E_ab_rel", "peak_E_ac_rel", "sustained_drift",
+                "U0_saturated_s", "recovery_time_s", "paper_outcome", "outcome_agrees"):
+        assert col in header
+
+
+def test_scenario_validation_names_the_key():
+    with pytest.raises(ValueError, match="metod"):
+        scenario_from_dict({"control": {"metod": 2}})
+    with pytest.raises(ValueError, match="method"):
+        scenario_from_dict({"control": {"method": 7}})
+    with pytest.raises(ValueError, match="fault.t_clear"):
+        scenario_from_dict({"fault": {"kind": "bollen", "t_start": 1.0, "t_clear": 0.5}})
+    with pytest.raises(ValueError, match="unknown key"):
+        scenario_from_dict({"controll": {}})
