@@ -196,6 +196,11 @@ class ControlConfig:
         Grid current magnitude limit in pu.
     I_sum_max : float
         Limit of the AC additive current references (RMS per phase) in pu of the rated current.
+        A fundamental-frequency additive current I makes every arm's energy oscillate by
+        U_dc I / (sqrt(2) omega) (the DC part of the arm voltage times the AC current); the
+        default 0.2 pu keeps that at 0.11 E_arm,n, half of the rated-point ripple (about
+        0.24 E_arm,n), so that the currents meant to balance the arms do not themselves push
+        the submodule voltages out of their band (``docs/control.md``).
     U0_kp, U0_ki : float
         U_diff^0DC PI gains (paper: 0.25, dimensionless; 12 1/s).
     U0_margin : float
@@ -232,7 +237,7 @@ class ControlConfig:
     f_E_horizontal: float = 5.0
     f_E_vertical: float = 5.0
     i_lim: float = 1.0
-    I_sum_max: float = 0.5
+    I_sum_max: float = 0.2
     U0_kp: float = KP_PAPER
     U0_ki: float = KI_PAPER
     U0_margin: float = 0.05
