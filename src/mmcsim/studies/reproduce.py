@@ -73,10 +73,36 @@ def _spectral(ds, t0: float, t1: float) -> tuple[float, float]:
     return float(a_p[2] / S_n), float(a_i[1] / (S_n / U_dc))
 
 
+def parse_overrides(items: list[str] | None) -> dict:
+    """Parse ``section.key=value`` overrides (values parsed as TOML scalars) into sections.
+
+    Examples: ``control.I_sum_max=0.5``, ``control.protection=false``, ``params.N=200``.
+    """
+    import tomllib
+
+    out: dict[str, dict] = {}
+    for it in items or []:
+        if "=" not in it or "." not in it.split("=", 1)[0]:
+            raise ValueError(f"parameter '--set' = {it!r} is not allowed: write "
+                             "section.key=value, e.g. control.I_sum_max=0.5")
+        key, val = it.split("=", 1)
+        sec, name = key.split(".", 1)
+        try:
+            v = tomllib.loads(f"v = {val}")["v"]
+        except tomllib.TOMLDecodeError:
+            v = val
+        out.setdefault(sec, {})[name] = v
+    return out
+
+
 def _run_one(job: dict) -> dict:
     """Worker: run one scenario, save it, return its table row (top level for pickling)."""
+    from mmcsim.studies.scenario import scenario_from_dict
+
     scn = paper_scenario(job["scenario"], job["method"], job["model"], job["timing"],
                          job["rec_dt"])
+    if job.get("overrides"):
+        scn = scenario_from_dict(job["overrides"], base=scn)
     t0 = time.perf_counter()
     ds = scn.run()
     wall = time.perf_counter() - t0
@@ -113,6 +139,7 @@ def reproduce(
     jobs: int | None = None,
     progress: bool = True,
     figures: bool = True,
+    overrides: dict | None = None,
 ) -> list[dict]:
     """Run the comparison and write the table, figures and report into ``out``.
 
@@ -134,6 +161,8 @@ def reproduce(
         Show a progress bar.
     figures : bool
         Draw the figures and the report.
+    overrides : dict, optional
+        Section overrides applied to every scenario (``{"control": {"I_sum_max": 0.5}}``).
 
     Returns
     -------
@@ -148,12 +177,17 @@ def reproduce(
     pairs = run_matrix(scenarios, methods)
     base_dt = 1e-3
     job_list = [{"scenario": s, "method": m, "model": model, "timing": timing,
-                 "rec_dt": 1e-4 if (s, m) in FINE else base_dt, "run_dir": str(run_dir)}
+                 "rec_dt": 1e-4 if (s, m) in FINE else base_dt, "run_dir": str(run_dir),
+                 "overrides": overrides or {}}
                 for s, m in pairs]
     jobs = jobs or os.cpu_count() or 1
     rows: list[dict] = []
     bar = tqdm(total=len(job_list), desc="reproduce", unit="run",
                disable=not progress or not sys.stderr.isatty())
+    if overrides:
+        from mmcsim.studies.scenario import scenario_from_dict
+
+        scenario_from_dict(overrides, base=paper_scenario("rated"))  # fail early, clearly
     if jobs == 1:
         for j in job_list:
             rows.append(_run_one(j))
@@ -173,7 +207,7 @@ def reproduce(
         from mmcsim.studies.figures import draw_all
 
         figs = draw_all(rows, out, timing)
-        write_report(rows, out, figs, model, timing)
+        write_report(rows, out, figs, model, timing, overrides)
     return rows
 
 
@@ -208,7 +242,8 @@ def write_table(rows: list[dict], out: Path) -> None:
     os.replace(tmp, out / "comparison.md")
 
 
-def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: str) -> None:
+def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: str,
+                 overrides: dict | None = None) -> None:
     """Write ``report.md``: agreement per claim, the table, the figures."""
     n = sum(r["outcome_agrees"] is not None for r in rows)
     agree = sum(bool(r["outcome_agrees"]) for r in rows)
@@ -220,6 +255,8 @@ def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: st
         f"{te} s. Outcome categories: trip / drift (sustained vertical energy drift at "
         "clearance) / survive. The explanations of the disagreements are in "
         "`docs/reproduction.md`.",
+        "",
+        f"Overrides applied to every scenario: `{json.dumps(overrides or {})}`.",
         "",
         f"**Outcome agreement with the paper: {agree} of {n} cells.**",
         "",
@@ -267,6 +304,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", default="0,1,2,3,4", help="comma-separated methods")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     p.add_argument("--no-figures", action="store_true", help="table only")
+    p.add_argument("--set", action="append", default=None, metavar="SECTION.KEY=VALUE",
+                   help="override for every scenario, e.g. --set control.I_sum_max=0.5 "
+                        "(repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -281,7 +321,7 @@ def main(args: argparse.Namespace) -> int:
     rows = reproduce(args.out, model=args.model,
                      timing="paper" if args.paper_timing else "short", scenarios=scen,
                      methods=methods, jobs=args.jobs, progress=not args.quiet,
-                     figures=not args.no_figures)
+                     figures=not args.no_figures, overrides=parse_overrides(args.set))
     n = sum(r["outcome_agrees"] is not None for r in rows)
     agree = sum(bool(r["outcome_agrees"]) for r in rows)
     print(f"mmcsim reproduce: {len(rows)} runs in {time.perf_counter() - t0:.0f} s; outcome "
