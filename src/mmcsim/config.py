@@ -1,0 +1,315 @@
+"""Scenario files in TOML: read into a :class:`~mmcsim.studies.scenario.Scenario`, written back.
+
+A scenario file overrides any default. Its optional top-level keys choose a starting point,
+then the sections ``[params]``, ``[op]``, ``[control]``, ``[sim]`` and ``[fault]`` override
+single fields (names and meanings in ``docs/user-guide.md``)::
+
+    base = "ac_C"          # a built-in scenario (mmcsim list); default: balanced rated point
+    method = 2             # AC additive current reference method 0-4 (= control.method)
+    model = "averaged"     # "averaged" or "submodule" (= sim.model)
+    timing = "short"       # fault timing of the built-in scenario: "short" or "paper"
+    name = "ac_C_method2"
+    description = "AC-grid singular sag C with Method 2"
+
+    [sim]
+    t_end = 1.5
+    rec_dt = 5e-4
+
+    [fault]
+    t_start = 0.3
+    t_clear = 1.0
+
+    [control]
+    v_sm_max = 1.3         # trip thresholds are controller settings
+
+    [output]
+    signals = ["u_g", "i_s", "i_arm", "E_ul_f", "U0dc"]   # keep only these in result.nc
+
+Complex numbers are written ``[re, im]``. Unknown keys and out-of-range values are errors that
+name the key, the value and what is allowed. :func:`dumps_toml` writes plain dictionaries
+(strings, numbers, booleans, lists, nested tables) with a small built-in writer, so the
+resolved configuration ``config.toml`` written next to each result can be read back by
+:func:`load_scenario_file` to the same scenario.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mmcsim.studies.scenario import Scenario, scenario_from_dict
+
+#: Top-level keys of a scenario file besides the sections.
+FILE_KEYS = ("base", "method", "model", "timing", "name", "description")
+SECTIONS = ("params", "op", "control", "sim", "fault")
+#: Keys of the ``[output]`` table.
+OUTPUT_KEYS = ("signals",)
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """A parsed scenario file.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The resolved scenario.
+    signals : tuple of str or None
+        ``[output] signals``: the signals to keep in the saved result (None: all).
+    source : str
+        Where it came from (a path or ``"<string>"``).
+    """
+
+    scenario: Scenario
+    signals: tuple[str, ...] | None = None
+    source: str = "<string>"
+    raw: dict = field(default_factory=dict, repr=False)
+
+
+def _qualify(exc: ValueError, d: Mapping, base: Scenario) -> str:
+    """Prefix an unqualified ``parameter 'x'`` message with its section (``params.x``)."""
+    msg = str(exc)
+    m = re.match(r"parameter '([A-Za-z_0-9]+)'", msg)
+    key = m.group(1) if m else (msg.split(" ", 1)[0] if msg else "")
+    for sec in SECTIONS:
+        over = d.get(sec)
+        if isinstance(over, Mapping) and key in over:
+            try:
+                scenario_from_dict({sec: over}, base=base)
+            except ValueError:
+                if m:
+                    return msg.replace(f"parameter '{key}'", f"parameter '{sec}.{key}'", 1)
+                return f"parameter '{sec}.{key}' = {over[key]!r} is not allowed: {msg}"
+    return msg
+
+
+def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> ScenarioFile:
+    """Resolve a scenario-file dictionary (already parsed from TOML).
+
+    Parameters
+    ----------
+    d : mapping
+        Top-level keys :data:`FILE_KEYS`, the sections :data:`SECTIONS` and ``output``.
+    source : str
+        Name used in error messages.
+
+    Returns
+    -------
+    ScenarioFile
+
+    Raises
+    ------
+    ValueError
+        Naming the offending key, its value and what is allowed.
+    """
+    from mmcsim.sim.engine import MODELS
+    from mmcsim.studies.paper import PAPER_SCENARIOS, TIMINGS, paper_scenario
+
+    d = dict(d)
+    allowed = (*FILE_KEYS, *SECTIONS, "output")
+    unknown = sorted(set(d) - set(allowed))
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {unknown}: allowed at the top level are "
+                         f"{list(allowed)}")
+    base_name = d.pop("base", None)
+    timing = d.pop("timing", None)
+    method = d.pop("method", None)
+    model = d.pop("model", None)
+    output = d.pop("output", {}) or {}
+    if not isinstance(output, Mapping):
+        raise ValueError(f"{source}: 'output' must be a table, got {output!r}")
+    bad = sorted(set(output) - set(OUTPUT_KEYS))
+    if bad:
+        raise ValueError(f"{source}: unknown key(s) {bad} in section [output]: allowed are "
+                         f"{list(OUTPUT_KEYS)}")
+    if method is not None and (isinstance(method, bool) or method not in (0, 1, 2, 3, 4)):
+        raise ValueError(f"{source}: parameter 'method' = {method!r} is not allowed: must be "
+                         "0, 1, 2, 3 or 4")
+    if model is not None and model not in MODELS:
+        raise ValueError(f"{source}: parameter 'model' = {model!r} is not allowed: must be one "
+                         f"of {list(MODELS)}")
+    if timing is not None and timing not in TIMINGS:
+        raise ValueError(f"{source}: parameter 'timing' = {timing!r} is not allowed: must be "
+                         f"one of {list(TIMINGS)}")
+    for key, sec, val in (("method", "control", method), ("model", "sim", model)):
+        inner = (d.get(sec) or {}).get(key) if isinstance(d.get(sec), Mapping) else None
+        if val is not None and inner is not None and inner != val:
+            raise ValueError(f"{source}: parameter '{key}' = {val!r} contradicts "
+                             f"'{sec}.{key}' = {inner!r}: give it once")
+    if base_name is not None:
+        if base_name not in PAPER_SCENARIOS:
+            raise ValueError(f"{source}: parameter 'base' = {base_name!r} is not allowed: must "
+                             f"be one of {list(PAPER_SCENARIOS)}")
+        kw: dict[str, Any] = {}
+        if timing is not None:
+            kw["timing"] = timing
+        base = paper_scenario(base_name, method=4 if method is None else method,
+                              model="averaged" if model is None else model, **kw)
+    else:
+        if timing is not None:
+            raise ValueError(f"{source}: parameter 'timing' = {timing!r} needs a built-in "
+                             "'base' scenario")
+        base = Scenario()
+    sections = {k: dict(v) if isinstance(v, Mapping) else v for k, v in d.items()}
+    if method is not None:
+        sections.setdefault("control", {})["method"] = method
+    if model is not None:
+        sections.setdefault("sim", {})["model"] = model
+    try:
+        sc = scenario_from_dict(sections, base=base)
+    except ValueError as exc:
+        raise ValueError(f"{source}: {_qualify(exc, sections, base)}") from None
+    except TypeError as exc:  # e.g. a table where a number belongs
+        raise ValueError(f"{source}: {exc}") from None
+    sig = output.get("signals")
+    if sig is not None:
+        if isinstance(sig, str):
+            sig = [sig]
+        if not (isinstance(sig, list) and all(isinstance(s, str) for s in sig)):
+            raise ValueError(f"{source}: parameter 'output.signals' = {sig!r} is not allowed: "
+                             "must be a list of signal names")
+        sig = tuple(sig)
+    return ScenarioFile(scenario=sc, signals=sig, source=source, raw=dict(d))
+
+
+def loads_scenario(text: str, source: str = "<string>") -> ScenarioFile:
+    """Parse scenario-file text (TOML); see :func:`scenario_from_config`."""
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{source}: not valid TOML: {exc}") from None
+    return scenario_from_config(d, source=source)
+
+
+def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
+    """Read a TOML scenario file.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.toml`` file.
+
+    Returns
+    -------
+    ScenarioFile
+        ``.scenario`` is the resolved :class:`Scenario`.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no scenario file {str(p)!r}")
+    return loads_scenario(p.read_text(encoding="utf-8"), source=str(p))
+
+
+# --- a small TOML writer for plain types -----------------------------------------------------
+
+_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _key(k: str) -> str:
+    return k if _BARE.match(k) else _string(k)
+
+
+def _string(s: str) -> str:
+    out = s.replace("\\", "\\\\").replace('"', '\\"')
+    out = out.replace("\n", "\\n").replace("\r", "\\r").replace("\t", "\\t")
+    return f'"{out}"'
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        r = repr(v)
+        return r if any(c in r for c in ".en") else r + ".0"
+    if isinstance(v, str):
+        return _string(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, complex):
+        return _value([v.real, v.imag])
+    if hasattr(v, "item"):  # numpy scalars
+        return _value(v.item())
+    raise TypeError(f"cannot write {type(v).__name__} value {v!r} as TOML")
+
+
+def dumps_toml(d: Mapping[str, Any], header: str | None = None) -> str:
+    """Serialise a dictionary of plain types as TOML.
+
+    Parameters
+    ----------
+    d : mapping
+        Values: str, int, float (nan/inf allowed), bool, lists of those, nested mappings
+        (written as tables). ``None`` values are omitted (TOML has no null).
+    header : str, optional
+        Comment lines put at the top.
+
+    Returns
+    -------
+    str
+    """
+    lines: list[str] = []
+    if header:
+        lines += [f"# {h}".rstrip() for h in header.splitlines()]
+
+    def table(prefix: str, m: Mapping[str, Any]) -> None:
+        scal = [(k, v) for k, v in m.items() if v is not None and not isinstance(v, Mapping)]
+        subs = [(k, v) for k, v in m.items() if isinstance(v, Mapping)]
+        if prefix and (scal or not subs):
+            if lines:
+                lines.append("")
+            lines.append(f"[{prefix}]")
+        for k, v in scal:
+            lines.append(f"{_key(k)} = {_value(v)}")
+        for k, v in subs:
+            table(f"{prefix}.{_key(k)}" if prefix else _key(k), v)
+
+    table("", d)
+    return "\n".join(lines) + "\n"
+
+
+def scenario_toml(sc: Scenario, signals: tuple[str, ...] | None = None) -> str:
+    """Return the resolved configuration as TOML (loadable by :func:`loads_scenario`)."""
+    from mmcsim import __version__
+
+    d = sc.to_dict()
+    if signals:
+        d["output"] = {"signals": list(signals)}
+    head = (f"Resolved configuration written by mmcsim {__version__}.\n"
+            "Every value is explicit; run it again with:  mmcsim run <this file>")
+    return dumps_toml(d, header=head)
+
+
+def write_config(sc: Scenario, folder: str | os.PathLike,
+                 signals: tuple[str, ...] | None = None) -> tuple[Path, Path]:
+    """Write ``config.toml`` and ``config.json`` (the resolved configuration) into a folder.
+
+    Both files are written atomically.
+
+    Returns
+    -------
+    (pathlib.Path, pathlib.Path)
+        The TOML and JSON paths.
+    """
+    import json
+
+    from mmcsim.io._atomic import write_text_atomic
+
+    folder = Path(folder)
+    d = sc.to_dict()
+    if signals:
+        d["output"] = {"signals": list(signals)}
+    p_toml = write_text_atomic(folder / "config.toml", scenario_toml(sc, signals))
+    p_json = write_text_atomic(folder / "config.json", json.dumps(d, indent=2) + "\n")
+    return p_toml, p_json

@@ -1,0 +1,103 @@
+"""CSV export of signals and of metric tables (comma separated, header row, UTF-8)."""
+
+from __future__ import annotations
+
+import csv as _csv
+import io
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from mmcsim.io._atomic import write_text_atomic
+from mmcsim.io.signals import resample, select_channels, valid_length
+
+
+def write_signals_csv(
+    ds: xr.Dataset,
+    path: str | os.PathLike,
+    signals: str | Sequence[str] | None = None,
+    rate: float | None = None,
+    float_format: str = ".9g",
+) -> Path:
+    """Write chosen signals as columns ``time [s], <channel> [<unit>], ...``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result.
+    path : path-like
+        Target ``.csv`` file (written atomically).
+    signals : str or sequence of str, optional
+        Channel specifications (see :mod:`mmcsim.io.signals`); default grid voltages and
+        currents, arm currents and the DC current.
+    rate : float, optional
+        Resample to this rate in Hz (linear interpolation); default the recorded samples.
+    float_format : str
+        Format of the numbers (9 significant digits by default).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    chans = select_channels(ds, signals)
+    n = valid_length(ds, chans)
+    t = np.asarray(ds["time"].values[:n], float)
+    tt, vals = resample(t, np.vstack([c.values[:n] for c in chans]), rate)
+    buf = io.StringIO()
+    w = _csv.writer(buf, lineterminator="\n")
+    w.writerow(["time [s]"] + [f"{c.name} [{c.unit}]" for c in chans])
+    for i in range(tt.size):
+        w.writerow([format(tt[i], float_format)] + [format(v, float_format) for v in vals[:, i]])
+    return write_text_atomic(path, buf.getvalue())
+
+
+def _cell(v) -> str:
+    if isinstance(v, bool | np.bool_):
+        return "true" if v else "false"
+    if isinstance(v, float | np.floating):
+        return "" if math.isnan(v) else format(float(v), ".6g")
+    return str(v)
+
+
+def write_metrics_csv(
+    rows: Mapping | Iterable[Mapping],
+    path: str | os.PathLike,
+    columns: Sequence[str] | None = None,
+) -> Path:
+    """Write a metric table (one row per run) as CSV.
+
+    Parameters
+    ----------
+    rows : dict or iterable of dict
+        One metrics dictionary (``run_metrics``) or several, e.g. with extra identifying keys
+        such as ``scenario`` and ``method``.
+    path : path-like
+        Target file (written atomically).
+    columns : sequence of str, optional
+        Column order; default: the identifying keys first (those not in
+        :data:`mmcsim.studies.metrics.METRIC_COLUMNS`), then the metric columns, then any rest.
+
+    Returns
+    -------
+    pathlib.Path
+        NaN is written as an empty cell, booleans as ``true``/``false``.
+    """
+    from mmcsim.studies.metrics import METRIC_COLUMNS
+
+    rows = [dict(rows)] if isinstance(rows, Mapping) else [dict(r) for r in rows]
+    if columns is None:
+        keys: list[str] = []
+        for r in rows:
+            keys += [k for k in r if k not in keys]
+        ident = [k for k in keys if k not in METRIC_COLUMNS]
+        columns = ident + [k for k in METRIC_COLUMNS if k in keys]
+    buf = io.StringIO()
+    w = _csv.writer(buf, lineterminator="\n")
+    w.writerow(list(columns))
+    for r in rows:
+        w.writerow([_cell(r.get(c, "")) for c in columns])
+    return write_text_atomic(path, buf.getvalue())

@@ -1,0 +1,540 @@
+"""Figures of simulation results in one house style.
+
+Every ``plot_*`` function draws into an optional ``ax`` (a new figure otherwise), never calls
+``plt.show()``, shades the fault window, marks a trip, labels per-unit axes with their base and
+returns a :class:`PlotHandles` (figure, axes, the lines by label, the fault patch). Inputs are a
+result dataset or a :class:`mmcsim.results.Result`.
+
+Per-unit bases (``docs/user-guide.md``): grid voltages in pu of the peak phase voltage
+sqrt(2) U_n/sqrt(3); grid and arm currents in pu of the rated peak current sqrt(2) I_base; arm
+voltages in pu of U_dc; submodule voltages in pu of U_dc/N; energies in pu of the nominal arm
+energy E_arm,n = 1/2 (C_SM/N) U_dc^2; U_diff^0DC in kV.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import xarray as xr
+
+from mmcsim.results import Result, fault_window, params_of
+
+#: House style (matplotlib rcParams), applied by :func:`house_style`.
+STYLE: dict[str, Any] = {
+    "figure.dpi": 110,
+    "savefig.dpi": 150,
+    "savefig.bbox": "tight",
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.titleweight": "bold",
+    "axes.titlelocation": "left",
+    "axes.labelsize": 9,
+    "axes.grid": True,
+    "grid.alpha": 0.35,
+    "grid.linewidth": 0.6,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "lines.linewidth": 1.2,
+    "legend.fontsize": 8,
+    "legend.frameon": False,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+}
+#: Colours of phases a, b, c (upper arms solid, lower arms dashed).
+PHASE_COLORS = {"a": "#d62728", "b": "#2a9d3f", "c": "#1f5fb4"}
+#: Colours of compared methods 0-4 and of extra series.
+SERIES_COLORS = ("#6c6c6c", "#e07b00", "#7b3fb5", "#1f9eb4", "#111111", "#b5651d", "#c2185b")
+FAULT_COLOR = "#f2b880"
+TRIP_COLOR = "#b00020"
+
+
+class PlotHandles(NamedTuple):
+    """What a plot function drew.
+
+    Attributes
+    ----------
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+    lines : dict of str to matplotlib.lines.Line2D
+        The data lines by legend label.
+    fault : matplotlib.patches.Patch or None
+        The shaded fault window (None without a fault in the plotted range).
+    """
+
+    fig: Any
+    ax: Any
+    lines: dict
+    fault: Any
+
+
+@contextlib.contextmanager
+def house_style() -> Iterator[None]:
+    """Context manager applying :data:`STYLE`."""
+    import matplotlib.pyplot as plt
+
+    with plt.rc_context(STYLE):
+        yield
+
+
+def _ds(obj: xr.Dataset | Result) -> xr.Dataset:
+    return obj.to_xarray() if isinstance(obj, Result) else obj
+
+
+def _axes(ax, figsize=(6.4, 3.2)):
+    import matplotlib.pyplot as plt
+
+    if ax is not None:
+        return ax.figure, ax
+    with house_style():
+        fig, ax = plt.subplots(figsize=figsize, layout="constrained")
+    return fig, ax
+
+
+def _style_axes(ax) -> None:
+    """Apply the house style to axes created outside :func:`house_style`."""
+    ax.grid(True, alpha=STYLE["grid.alpha"], linewidth=STYLE["grid.linewidth"])
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
+def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault"):
+    """Shade the fault window of a result on ``ax``; mark a trip with a vertical line.
+
+    Returns
+    -------
+    matplotlib.patches.Patch or None
+        The fault patch.
+    """
+    ds = _ds(ds)
+    win = fault_window(ds)
+    patch = None
+    if win is not None:
+        patch = ax.axvspan(win[0], win[1], color=FAULT_COLOR, alpha=0.28, lw=0, zorder=0,
+                           label=label)
+    if int(ds.attrs.get("tripped", 0)):
+        t = float(ds.attrs.get("stop_time_s", np.nan))
+        ax.axvline(t, color=TRIP_COLOR, ls=":", lw=1.2, zorder=3,
+                   label=f"trip: {ds.attrs.get('trip_cause', '')}")
+    return patch
+
+
+def _finish(fig, ax, ds, lines, title, ylabel, tlim, legend=True, ncol=3,
+            inside=False) -> PlotHandles:
+    patch = shade_fault(ax, ds)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, loc="left", fontsize=STYLE["axes.titlesize"],
+                     fontweight=STYLE["axes.titleweight"])
+    t = ds["time"].values
+    if tlim is not None:
+        ax.set_xlim(*tlim)
+    elif t.size > 1:
+        ax.set_xlim(float(t[0]), float(t[-1]))
+    _style_axes(ax)
+    if legend and lines and inside:
+        ax.legend(loc="best", ncol=ncol, fontsize=STYLE["legend.fontsize"], frameon=True,
+                  framealpha=0.85, edgecolor="none")
+    elif legend and lines:
+        _legend(ax, max(ncol, len(ax.get_legend_handles_labels()[0])))
+    return PlotHandles(fig, ax, lines, patch)
+
+
+def _legend(ax, ncol: int = 3):
+    """Legend above the axes, right-aligned (the title sits on the left)."""
+    h, lab = ax.get_legend_handles_labels()
+    ncol = max(1, min(ncol, len(h)))
+    return ax.legend(h, lab, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=ncol,
+                     fontsize=STYLE["legend.fontsize"] - 0.5, frameon=False, borderaxespad=0.1,
+                     handlelength=1.6, columnspacing=0.9, handletextpad=0.4)
+
+
+def _mask(t: np.ndarray, tlim) -> np.ndarray:
+    if tlim is None:
+        return np.ones(t.size, dtype=bool)
+    lo, hi = tlim
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return (t >= lo - dt) & (t <= hi + dt)
+
+
+def _phase_lines(ax, ds, name, scale, tlim, label_fmt="{}") -> dict:
+    t = ds["time"].values
+    m = _mask(t, tlim)
+    da = ds[name].transpose("time", "phase")
+    lines = {}
+    for k, ph in enumerate(ds["phase"].values):
+        ph = str(ph)
+        (ln,) = ax.plot(t[m], da.values[m, k] / scale, color=PHASE_COLORS.get(ph),
+                        label=label_fmt.format(ph))
+        lines[label_fmt.format(ph)] = ln
+    return lines
+
+
+def _arm_lines(ax, ds, name, scale, tlim) -> dict:
+    t = ds["time"].values
+    m = _mask(t, tlim)
+    da = ds[name].transpose("time", "arm")
+    lines = {}
+    for k, arm in enumerate(ds["arm"].values):
+        arm = str(arm)
+        (ln,) = ax.plot(t[m], da.values[m, k] / scale, color=PHASE_COLORS.get(arm[1]),
+                        ls="-" if arm[0] == "u" else "--", label=arm)
+        lines[arm] = ln
+    return lines
+
+
+def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
+    """Grid phase voltages u_g in pu of the peak rated phase voltage."""
+    ds = _ds(ds)
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    base = math.sqrt(2.0) * p.U_base
+    lines = _phase_lines(ax, ds, "u_g", base, tlim, "$u_{{g,{}}}$")
+    return _finish(fig, ax, ds, lines, "Grid voltage",
+                   f"$u_g$ [pu of {base / 1e3:.0f} kV]", tlim)
+
+
+def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
+    """Grid currents i_s in pu of the rated peak current."""
+    ds = _ds(ds)
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    base = math.sqrt(2.0) * p.I_base
+    lines = _phase_lines(ax, ds, "i_s", base, tlim, "$i_{{s,{}}}$")
+    return _finish(fig, ax, ds, lines, "Grid current",
+                   f"$i_s$ [pu of {base / 1e3:.2f} kA]", tlim)
+
+
+def plot_arm_currents(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
+    """Arm currents (upper solid, lower dashed) in pu of the rated peak grid current."""
+    ds = _ds(ds)
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    base = math.sqrt(2.0) * p.I_base
+    lines = _arm_lines(ax, ds, "i_arm", base, tlim)
+    return _finish(fig, ax, ds, lines, "Arm currents",
+                   f"$i_{{arm}}$ [pu of {base / 1e3:.2f} kA]", tlim, ncol=6)
+
+
+def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim=None,
+                      which: str = "u_arm") -> PlotHandles:
+    """Plot inserted arm voltages (``which="u_arm"``) or capacitor sums (``"v_sum"``), pu U_dc."""
+    ds = _ds(ds)
+    if which not in ("u_arm", "v_sum"):
+        raise ValueError(f"parameter 'which' = {which!r} is not allowed: must be 'u_arm' or "
+                         "'v_sum'")
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    lines = _arm_lines(ax, ds, which, p.U_dc, tlim)
+    title = "Inserted arm voltages" if which == "u_arm" else "Arm capacitor voltage sums"
+    sym = "$u_{arm}$" if which == "u_arm" else r"$v_{C\Sigma}$"
+    return _finish(fig, ax, ds, lines, title, f"{sym} [pu of {p.U_dc / 1e3:.0f} kV]", tlim,
+                   ncol=6)
+
+
+def plot_energies(ds: xr.Dataset | Result, ax=None, kind: str = "vertical",
+                  filtered: bool = True, tlim=None) -> PlotHandles:
+    """Energy imbalances in pu of the nominal arm energy.
+
+    Parameters
+    ----------
+    ds : Dataset or Result
+    ax : Axes, optional
+    kind : {"vertical", "horizontal", "all"}
+        E_u->l^k per phase; E_a->b and E_a->c; or both.
+    filtered : bool
+        Use the controller's notch-filtered energies (``*_f``, the 50/100 Hz ripple removed)
+        when recorded; otherwise the instantaneous ones.
+    tlim : (float, float), optional
+        Time window in s.
+    """
+    ds = _ds(ds)
+    if kind not in ("vertical", "horizontal", "all"):
+        raise ValueError(f"parameter 'kind' = {kind!r} is not allowed: must be 'vertical', "
+                         "'horizontal' or 'all'")
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    En = p.E_arm_nom
+    suf = "_f" if filtered and "E_ul_f" in ds else ""
+    t = ds["time"].values
+    m = _mask(t, tlim)
+    lines: dict = {}
+    if kind in ("vertical", "all"):
+        lines.update(_phase_lines(ax, ds, "E_ul" + suf, En, tlim, r"$E_{{u\to l}}^{}$"))
+    if kind in ("horizontal", "all"):
+        for name, lab, ls in (("E_ab", r"$E_{a\to b}$", "-"), ("E_ac", r"$E_{a\to c}$", "--")):
+            col = "#444444" if kind == "horizontal" else "#777777"
+            (ln,) = ax.plot(t[m], ds[name + suf].values[m] / En, color=col, ls=ls, label=lab)
+            lines[lab] = ln
+    title = {"vertical": "Vertical energies", "horizontal": "Horizontal energies",
+             "all": "Energy imbalances"}[kind]
+    return _finish(fig, ax, ds, lines, title,
+                   f"energy [pu of $E_{{arm,n}}$ = {En / 1e6:.2f} MJ]", tlim)
+
+
+def plot_udiff0(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
+    """U_diff^0DC applied by the controller and its saturation bound, in kV."""
+    ds = _ds(ds)
+    fig, ax = _axes(ax)
+    t = ds["time"].values
+    m = _mask(t, tlim)
+    lines = {}
+    if "U0dc_max" in ds and np.nanmax(np.abs(ds["U0dc_max"].values)) > 0:
+        ub = np.abs(ds["U0dc_max"].values[m]) / 1e3
+        ax.fill_between(t[m], -ub, ub, color="#9aa5b1", alpha=0.22, lw=0, zorder=1,
+                        label="bound")
+        env = _cycle_min(t[m], ub, 1.0 / params_of(ds).f_n)
+        (lb,) = ax.plot(t[m], env, color="#56606b", ls="--", lw=1.0,
+                        label="bound, cycle min.")
+        ax.plot(t[m], -env, color="#56606b", ls="--", lw=1.0)
+        lines["bound, cycle min."] = lb
+    (ln,) = ax.plot(t[m], ds["U0dc"].values[m] / 1e3, color="#111111", zorder=4,
+                    label=r"$U_{diff}^{0DC}$")
+    lines[r"$U_{diff}^{0DC}$"] = ln
+    return _finish(fig, ax, ds, lines, r"$U_{diff}^{0DC}$", r"$U_{diff}^{0DC}$ [kV]", tlim,
+                   ncol=2)
+
+
+def _cycle_min(t: np.ndarray, y: np.ndarray, period: float) -> np.ndarray:
+    """Return the running minimum of y over one period (centred), NaN-safe."""
+    if t.size < 2:
+        return y
+    w = max(1, int(round(period / float(np.median(np.diff(t))))))
+    from scipy.ndimage import minimum_filter1d
+
+    yy = np.where(np.isfinite(y), y, np.inf)
+    out = minimum_filter1d(yy, size=w, mode="nearest")
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def plot_sm_spread(ds: xr.Dataset | Result, ax=None, tlim=None,
+                   per_arm: bool = False) -> PlotHandles:
+    """Submodule voltages in pu of U_dc/N, with the trip levels.
+
+    Parameters
+    ----------
+    ds : Dataset or Result
+    ax : Axes, optional
+    tlim : (float, float), optional
+    per_arm : bool
+        False (default): the highest and lowest submodule voltage of the converter and the
+        mean over all arms. True: per arm, the mean line and the min-max band of its
+        submodules (with the arm-averaged model the band collapses onto the mean).
+    """
+    ds = _ds(ds)
+    p = params_of(ds)
+    fig, ax = _axes(ax)
+    base = p.U_dc / p.N
+    t = ds["time"].values
+    m = _mask(t, tlim)
+    lines = {}
+    ctrl = _control(ds)
+    if not per_arm:
+        hi = np.max(ds["v_max"].transpose("time", "arm").values[m], axis=1) / base
+        lo = np.min(ds["v_min"].transpose("time", "arm").values[m], axis=1) / base
+        mean = np.mean(ds["v_mean"].transpose("time", "arm").values[m], axis=1) / base
+        period = 1.0 / p.f_n
+        if t[m].size > 1 and t[m][-1] - t[m][0] > 10 * period:
+            # long windows: the ripple would paint a solid band; draw cycle envelopes
+            hi = -_cycle_min(t[m], -hi, period)
+            lo = _cycle_min(t[m], lo, period)
+        ax.fill_between(t[m], lo, hi, color="#9aa5b1", alpha=0.3, lw=0, zorder=1)
+        for y, lab, col in ((hi, "highest", "#b5651d"), (mean, "mean", "#111111"),
+                            (lo, "lowest", "#1f5fb4")):
+            (ln,) = ax.plot(t[m], y, color=col, lw=1.0, label=lab)
+            lines[lab] = ln
+        for key, txt in (("v_sm_max", "over-voltage trip"), ("v_arm_min", "under-voltage trip")):
+            if ctrl.get(key) is not None:
+                lvl = float(ctrl[key])
+                ax.axhline(lvl, color=TRIP_COLOR, lw=0.8, ls="-.", alpha=0.8)
+                ax.annotate(f"{txt} {lvl:g} pu", (0.005, lvl), xycoords=("axes fraction", "data"),
+                            xytext=(0, 2),
+                            textcoords="offset points", fontsize=7, color=TRIP_COLOR)
+        return _finish(fig, ax, ds, lines, "Submodule voltages",
+                       f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim, ncol=4)
+    for k, arm in enumerate(ds["arm"].values):
+        arm = str(arm)
+        col = PHASE_COLORS.get(arm[1])
+        lo = ds["v_min"].transpose("time", "arm").values[m, k] / base
+        hi = ds["v_max"].transpose("time", "arm").values[m, k] / base
+        ax.fill_between(t[m], lo, hi, color=col, alpha=0.18, lw=0)
+        (ln,) = ax.plot(t[m], ds["v_mean"].transpose("time", "arm").values[m, k] / base,
+                        color=col, ls="-" if arm[0] == "u" else "--", label=arm)
+        lines[arm] = ln
+    for key in ("v_sm_max", "v_arm_min"):
+        if ctrl.get(key) is not None:
+            ax.axhline(float(ctrl[key]), color=TRIP_COLOR, lw=0.8, ls="-.", alpha=0.7)
+    return _finish(fig, ax, ds, lines, "Submodule voltages per arm",
+                   f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim, ncol=6)
+
+
+def _control(ds: xr.Dataset) -> dict:
+    import json
+
+    for key in ("scenario_json", "config_json"):
+        if key in ds.attrs:
+            try:
+                return dict(json.loads(ds.attrs[key]).get("control", {}))
+            except (ValueError, TypeError):
+                continue
+    return {}
+
+
+def plot_method_comparison(
+    results: Mapping[str, xr.Dataset | Result] | Sequence[xr.Dataset | Result],
+    ax=None,
+    quantity: str = "vertical",
+    tlim=None,
+) -> PlotHandles:
+    """Compare runs (e.g. Methods 0-4 on one scenario) on one energy figure.
+
+    Parameters
+    ----------
+    results : mapping of label to result, or sequence of results
+        A sequence is labelled ``Method <k>`` from each run's configuration.
+    ax : Axes, optional
+    quantity : {"vertical", "horizontal", "udiff0"}
+        ``max_k |E_u->l^k|``, ``max(|E_a->b|, |E_a->c|)`` (filtered, pu of E_arm,n) or
+        U_diff^0DC (kV).
+    tlim : (float, float), optional
+
+    Returns
+    -------
+    PlotHandles
+        The fault window is shaded from the first run.
+    """
+    import json
+
+    if not isinstance(results, Mapping):
+        lab = {}
+        for r in results:
+            d = _ds(r)
+            try:
+                meth = json.loads(d.attrs["scenario_json"])["control"]["method"]
+            except (KeyError, ValueError):
+                meth = json.loads(d.attrs.get("config_json", "{}")).get("control", {}).get(
+                    "method", len(lab))
+            lab[f"Method {meth}"] = r
+        results = lab
+    if not results:
+        raise ValueError("no results to compare")
+    if quantity not in ("vertical", "horizontal", "udiff0"):
+        raise ValueError(f"parameter 'quantity' = {quantity!r} is not allowed: must be "
+                         "'vertical', 'horizontal' or 'udiff0'")
+    fig, ax = _axes(ax)
+    lines = {}
+    first = None
+    for i, (label, r) in enumerate(results.items()):
+        d = _ds(r)
+        first = first if first is not None else d
+        En = params_of(d).E_arm_nom
+        t = d["time"].values
+        m = _mask(t, tlim)
+        suf = "_f" if "E_ul_f" in d else ""
+        if quantity == "vertical":
+            y = np.max(np.abs(d["E_ul" + suf].values), axis=1) / En
+        elif quantity == "horizontal":
+            y = np.maximum(np.abs(d["E_ab" + suf].values), np.abs(d["E_ac" + suf].values)) / En
+        else:
+            y = d["U0dc"].values / 1e3
+        col = SERIES_COLORS[i % len(SERIES_COLORS)]
+        (ln,) = ax.plot(t[m], y[m], color=col, label=label)
+        lines[label] = ln
+        if int(d.attrs.get("tripped", 0)):
+            ts = float(d.attrs.get("stop_time_s", np.nan))
+            ax.plot([ts], [y[np.isfinite(y)][-1] if np.isfinite(y).any() else 0.0], "x",
+                    color=col, ms=7, mew=2)
+    ylabel = {"vertical": r"max$_k\,|E_{u\to l}^k|$ [pu of $E_{arm,n}$]",
+              "horizontal": r"max $|E_{a\to b}|, |E_{a\to c}|$ [pu of $E_{arm,n}$]",
+              "udiff0": r"$U_{diff}^{0DC}$ [kV]"}[quantity]
+    title = {"vertical": "Vertical energy imbalance by method",
+             "horizontal": "Horizontal energy imbalance by method",
+             "udiff0": r"$U_{diff}^{0DC}$ by method"}[quantity]
+    if any(int(_ds(r).attrs.get("tripped", 0)) for r in results.values()):
+        (tr,) = ax.plot([], [], "x", color="#444444", ms=7, mew=2, label="trip")
+    # _finish marks a trip of the first run with a line; crosses mark every run's trip
+    return _finish(fig, ax, first, lines, title, ylabel, tlim, ncol=1, inside=True)
+
+
+def _zoom(ds: xr.Dataset, before: float = 0.04, after: float = 0.1):
+    win = fault_window(ds)
+    t = ds["time"].values
+    if win is None or t.size < 2:
+        return None if t.size < 2 else (float(t[0]), min(float(t[-1]), float(t[0]) + 0.1))
+    return (max(float(t[0]), win[0] - before), min(float(t[-1]), win[0] + after))
+
+
+def summary_figure(ds: xr.Dataset | Result, title: str | None = None):
+    """Draw the six-panel overview of a run.
+
+    Grid voltage and current around the fault inception; vertical and horizontal energies,
+    U_diff^0DC and submodule voltages over the whole run.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    ds = _ds(ds)
+    with house_style():
+        fig, axs = plt.subplots(3, 2, figsize=(10, 8.2), layout="constrained")
+    z = _zoom(ds)
+    plot_grid_voltage(ds, ax=axs[0, 0], tlim=z)
+    plot_grid_current(ds, ax=axs[0, 1], tlim=z)
+    plot_energies(ds, ax=axs[1, 0], kind="vertical")
+    plot_energies(ds, ax=axs[1, 1], kind="horizontal")
+    plot_udiff0(ds, ax=axs[2, 0])
+    plot_sm_spread(ds, ax=axs[2, 1])
+    fig.suptitle(title or _title(ds), fontsize=11, fontweight="bold", x=0.01, ha="left")
+    return fig
+
+
+def energies_figure(ds: xr.Dataset | Result, title: str | None = None):
+    """Two panels: vertical and horizontal energy imbalances (filtered)."""
+    import matplotlib.pyplot as plt
+
+    ds = _ds(ds)
+    with house_style():
+        fig, axs = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True, layout="constrained")
+    plot_energies(ds, ax=axs[0], kind="vertical")
+    plot_energies(ds, ax=axs[1], kind="horizontal")
+    axs[0].set_xlabel("")
+    fig.suptitle(title or _title(ds), fontsize=11, fontweight="bold", x=0.01, ha="left")
+    return fig
+
+
+def _title(ds: xr.Dataset) -> str:
+    import json
+
+    try:
+        cfg = json.loads(ds.attrs["scenario_json"])
+        head = (f"{cfg.get('name', '')}: {cfg.get('description', '')} - Method "
+                f"{cfg['control']['method']}, {cfg['sim']['model']} model")
+    except (KeyError, ValueError):
+        head = str(ds.attrs.get("scenario", "mmcsim result"))
+    if int(ds.attrs.get("tripped", 0)):
+        head += (f" - TRIPPED at {float(ds.attrs.get('stop_time_s', 0)):.3f} s "
+                 f"({ds.attrs.get('trip_cause', '')})")
+    return head
+
+
+def save_figure(fig, path) -> None:
+    """Save a figure atomically (format from the extension) and close it."""
+    import os
+    from pathlib import Path
+
+    import matplotlib.pyplot as plt
+
+    from mmcsim.io._atomic import atomic_path
+
+    path = Path(path)
+    fmt = path.suffix.lstrip(".") or "png"
+    with atomic_path(path) as tmp, house_style():
+        fig.savefig(tmp, format=fmt)
+    plt.close(fig)
+    os.utime(path)

@@ -1,0 +1,299 @@
+"""The results object: one simulation run with labelled signals, exports, plots and metrics.
+
+>>> from mmcsim.results import Result
+>>> from mmcsim.studies import paper_scenario
+>>> res = Result.run(paper_scenario("ac_C", model="averaged"))   # doctest: +SKIP
+>>> res["i_s"]                       # xarray.DataArray, dims (time, phase), units "A"
+>>> res.to_pandas(["i_s", "E_ul_f"])  # DataFrame indexed by time, columns i_s_a, ...
+>>> fig = res.plot("summary")        # matplotlib Figure
+>>> res.save("out/result.nc"); Result.load("out/result.nc")
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import xarray as xr
+
+from mmcsim.io.signals import select_channels, signal_description, signal_unit
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from mmcsim.plant.params import MMCParams
+    from mmcsim.studies.scenario import Scenario
+
+#: Plot kinds of :meth:`Result.plot`.
+PLOT_KINDS = ("summary", "energies", "vertical", "horizontal", "udiff0", "grid_voltage",
+              "grid_current", "arm_currents", "arm_voltages", "spread")
+
+
+def params_of(ds: xr.Dataset) -> MMCParams:
+    """Return the plant parameters a result was computed with (from its ``config_json``)."""
+    from mmcsim.plant.params import MMCParams
+
+    src = ds.attrs.get("config_json") or ds.attrs.get("scenario_json")
+    if not src:
+        return MMCParams()
+    d = json.loads(src)["params"]
+    kw = {k: v for k, v in d.items() if k in MMCParams.__dataclass_fields__}
+    for k in ("z_s_pu", "z_arm_pu"):
+        if k in kw and isinstance(kw[k], list):
+            kw[k] = complex(*kw[k])
+    if "arm_z_dev" in kw:
+        kw["arm_z_dev"] = tuple(kw["arm_z_dev"])
+    return MMCParams(**kw)
+
+
+def fault_window(ds: xr.Dataset) -> tuple[float, float] | None:
+    """(t_start, t_clear) of the result's fault in s, or None without a fault."""
+    t0 = float(ds.attrs.get("fault_t_start_s", -1.0))
+    t1 = float(ds.attrs.get("fault_t_clear_s", -1.0))
+    return (t0, t1) if t0 >= 0 and t1 > t0 else None
+
+
+class Result:
+    """One simulation run.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset of ``Scenario.run`` / :func:`mmcsim.sim.simulate.simulate` or a loaded
+        result file. Dimensions ``time`` (s), ``phase`` (a, b, c) and ``arm`` (ua ... lc); SI
+        units in each variable's ``units`` attribute.
+
+    Notes
+    -----
+    ``res[name]`` returns the labelled :class:`xarray.DataArray` (with ``units`` and
+    ``long_name`` attributes); ``res.signals`` lists the names.
+    """
+
+    def __init__(self, ds: xr.Dataset) -> None:
+        if not isinstance(ds, xr.Dataset):
+            raise TypeError(f"Result needs an xarray.Dataset, got {type(ds).__name__}")
+        if "time" not in ds.dims:
+            raise ValueError("a result dataset needs a 'time' dimension")
+        self._ds = ds
+        for name in ds.data_vars:
+            attrs = ds[name].attrs
+            attrs.setdefault("units", signal_unit(ds, name))
+            attrs.setdefault("long_name", signal_description(name))
+
+    # --- construction -------------------------------------------------------------------
+    @classmethod
+    def run(cls, scenario: Scenario, progress=None) -> Result:
+        """Simulate a scenario and wrap the result.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            What to run.
+        progress : callable, optional
+            ``progress(t_done, t_end)`` callback.
+
+        Returns
+        -------
+        Result
+        """
+        return cls(scenario.run(progress=progress))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Result:
+        """Load a result saved with :meth:`save` (a netCDF file)."""
+        from mmcsim.io.netcdf import load_result
+
+        return cls(load_result(path))
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Save as netCDF-4 (h5netcdf), atomically, with provenance attributes."""
+        from mmcsim.io.netcdf import save_result
+
+        return save_result(self._ds, path)
+
+    # --- access ---------------------------------------------------------------------------
+    @property
+    def signals(self) -> list[str]:
+        """Names of the time-series signals."""
+        return [str(v) for v in self._ds.data_vars if "time" in self._ds[v].dims]
+
+    def __getitem__(self, name: str) -> xr.DataArray:
+        if name not in self._ds.data_vars:
+            raise KeyError(f"signal {name!r} is not in the result: available are "
+                           f"{sorted(self.signals)}")
+        return self._ds[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._ds.data_vars
+
+    def label(self, name: str) -> str:
+        """Axis label of a signal, e.g. ``"grid current i_s [A]"``."""
+        return f"{signal_description(name)} {name} [{signal_unit(self._ds, name)}]"
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        """The dataset attributes (status, configuration, versions)."""
+        return dict(self._ds.attrs)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times in s."""
+        return np.asarray(self._ds["time"].values)
+
+    @property
+    def status(self) -> str:
+        """``completed``, ``tripped`` or ``numerical or physical bound violated``."""
+        return str(self._ds.attrs.get("status", ""))
+
+    @property
+    def tripped(self) -> bool:
+        """Whether the protection tripped the converter."""
+        return bool(int(self._ds.attrs.get("tripped", 0)))
+
+    @property
+    def trip_cause(self) -> str:
+        """The protection's trip cause ("" if none)."""
+        return str(self._ds.attrs.get("trip_cause", ""))
+
+    @property
+    def stop_time(self) -> float:
+        """Simulated time at which the run ended, s."""
+        return float(self._ds.attrs.get("stop_time_s", self.time[-1] if self.time.size else 0))
+
+    @property
+    def fault_window(self) -> tuple[float, float] | None:
+        """(t_start, t_clear) in s, or None."""
+        return fault_window(self._ds)
+
+    @property
+    def params(self) -> MMCParams:
+        """Plant parameters of the run."""
+        return params_of(self._ds)
+
+    @property
+    def config(self) -> dict:
+        """The resolved configuration (``Scenario.to_dict()``; {} if unknown)."""
+        src = self._ds.attrs.get("scenario_json") or self._ds.attrs.get("resolved_config_json")
+        return json.loads(src) if src else {}
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario that produced the result (rebuilt from the stored configuration)."""
+        from mmcsim.studies.scenario import scenario_from_dict
+
+        cfg = self.config
+        if not cfg:
+            raise ValueError("this result carries no scenario configuration")
+        return scenario_from_dict(cfg)
+
+    # --- conversions ----------------------------------------------------------------------
+    def to_xarray(self) -> xr.Dataset:
+        """Return the underlying dataset (not a copy)."""
+        return self._ds
+
+    def to_pandas(self, signals: str | Sequence[str] | None = None) -> pd.DataFrame:
+        """Signals as a :class:`pandas.DataFrame` indexed by time (s).
+
+        Parameters
+        ----------
+        signals : str or sequence of str, optional
+            Specifications as in :mod:`mmcsim.io.signals` (``"i_s"``, ``"i_arm:ua"``); default
+            every signal. Columns are ``<signal>_<component>`` (e.g. ``i_s_a``) or the signal
+            name for scalars; units are in ``df.attrs["units"]``.
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
+        import pandas as pd
+
+        if signals is None:
+            signals = [s for s in self.signals if self._ds[s].ndim <= 2]
+        chans = select_channels(self._ds, signals)
+        df = pd.DataFrame({c.name: c.values for c in chans},
+                          index=pd.Index(self.time, name="time"))
+        df.attrs["units"] = {c.name: c.unit for c in chans}
+        return df
+
+    def metrics(self, **kw: Any) -> dict:
+        """Compute the fault metrics of :func:`mmcsim.studies.metrics.run_metrics`."""
+        from mmcsim.studies.metrics import run_metrics
+
+        return run_metrics(self._ds, **kw)
+
+    def summary(self) -> str:
+        """One line: scenario, method, model, status and the key figures."""
+        cfg = self.config
+        name = cfg.get("name", self._ds.attrs.get("scenario", "run"))
+        method = cfg.get("control", {}).get("method", "?")
+        model = cfg.get("sim", {}).get("model", "?")
+        head = f"{name} (Method {method}, {model}, {self.stop_time:.3g} s simulated)"
+        if self.tripped:
+            state = f"TRIPPED at {self.stop_time:.3f} s: {self.trip_cause}"
+        else:
+            state = self.status
+        try:
+            m = self.metrics()
+            figs = (f"peak |E_u->l| {m['peak_E_ul_rel']:.3f}, |E_a->b| {m['peak_E_ab_rel']:.3f}, "
+                    f"|E_a->c| {m['peak_E_ac_rel']:.3f} pu of E_arm,n; "
+                    f"v_SM {m['v_sm_min_pu']:.2f}..{m['v_sm_max_pu']:.2f} pu")
+            if not math.isnan(m["recovery_time_s"]):
+                figs += f"; recovered {m['recovery_time_s']:.2f} s after clearance"
+        except (KeyError, ValueError):
+            figs = ""
+        return f"{head}: {state}" + (f"; {figs}" if figs else "")
+
+    # --- plots ----------------------------------------------------------------------------
+    def plot(self, kind: str = "summary", ax=None, **kw: Any) -> Figure:
+        """Draw a figure of the run.
+
+        Parameters
+        ----------
+        kind : str
+            One of :data:`PLOT_KINDS`: ``summary`` (a 3x2 overview), ``energies`` (vertical and
+            horizontal), ``vertical``, ``horizontal``, ``udiff0``, ``grid_voltage``,
+            ``grid_current``, ``arm_currents``, ``arm_voltages``, ``spread``.
+        ax : matplotlib.axes.Axes, optional
+            Draw into this axes (single-panel kinds only).
+        **kw
+            Passed to the plot function of :mod:`mmcsim.plots`.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from mmcsim import plots
+
+        if kind == "summary":
+            if ax is not None:
+                raise ValueError("plot kind 'summary' draws its own figure: do not pass ax")
+            return plots.summary_figure(self._ds, **kw)
+        if kind == "energies":
+            if ax is not None:
+                raise ValueError("plot kind 'energies' draws two panels: do not pass ax")
+            return plots.energies_figure(self._ds, **kw)
+        funcs = {
+            "vertical": lambda a: plots.plot_energies(self._ds, ax=a, kind="vertical", **kw),
+            "horizontal": lambda a: plots.plot_energies(self._ds, ax=a, kind="horizontal", **kw),
+            "udiff0": lambda a: plots.plot_udiff0(self._ds, ax=a, **kw),
+            "grid_voltage": lambda a: plots.plot_grid_voltage(self._ds, ax=a, **kw),
+            "grid_current": lambda a: plots.plot_grid_current(self._ds, ax=a, **kw),
+            "arm_currents": lambda a: plots.plot_arm_currents(self._ds, ax=a, **kw),
+            "arm_voltages": lambda a: plots.plot_arm_voltages(self._ds, ax=a, **kw),
+            "spread": lambda a: plots.plot_sm_spread(self._ds, ax=a, **kw),
+        }
+        if kind not in funcs:
+            raise ValueError(f"parameter 'kind' = {kind!r} is not allowed: must be one of "
+                             f"{list(PLOT_KINDS)}")
+        return funcs[kind](ax).fig
+
+    def __repr__(self) -> str:
+        n = self._ds.sizes.get("time", 0)
+        return (f"<Result {self._ds.attrs.get('scenario', '')!s}: {self.status}, {n} samples, "
+                f"{len(self.signals)} signals>")
