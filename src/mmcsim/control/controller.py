@@ -211,7 +211,11 @@ class ControlConfig:
     vertical_control : bool
         False disables the vertical energy loops (their references held at zero), for tests.
     feedforward_zero_sequence : bool
-        Feed the measured grid zero-sequence voltage forward into u_diff* (True), or remove it.
+        Feed the measured grid zero-sequence voltage forward into u_diff* (True), or remove it
+        (False, default). With the isolated neutral no zero-sequence current can flow, so the
+        feed-forward only spends arm-voltage headroom and puts a zero-sequence u_diff^0 into
+        every arm, which adds -2<u_diff^0 i_sum^k> to the vertical powers, a term Methods 0-4
+        do not model (sag E versus G, ``docs/reproduction.md``).
     protection : bool
         Enable the trips.
     v_sm_max : float
@@ -243,7 +247,7 @@ class ControlConfig:
     U0_margin: float = 0.05
     U0_mode: str = "paper"
     vertical_control: bool = True
-    feedforward_zero_sequence: bool = True
+    feedforward_zero_sequence: bool = False
     protection: bool = True
     v_sm_max: float = 1.4
     v_arm_min: float = 0.5
