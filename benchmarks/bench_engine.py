@@ -9,12 +9,19 @@ memory; then the per-submodule cost against N. Prints a table and writes JSON
 
 Usage::
 
-    PYTHONPATH=src python benchmarks/bench_engine.py [--controller openloop|paper]
+    PYTHONPATH=src python benchmarks/bench_engine.py [--controller paper|openloop]
         [--t-end 7] [--sweep-t-end 1] [--sweep-n 50 100 200 433 1000] [--no-compile]
 
-Open loop: the references of the phasor steady state have no energy or circulating-current
-control, so the small O(dt) biases of the sampled modulator (``docs/validation.md``, check 4)
-would charge the arms until the solver guard stops the run after about 0.8 s. The benchmark
+``--controller paper`` (default): the closed-loop controller of the paper (``ctrl_kind = 1``,
+``mmcsim.control.controller``, default ``ControlConfig``: Method 4), built exactly as
+:func:`mmcsim.sim.simulate.simulate` builds it and run through
+:func:`mmcsim.sim.engine.run_engine` from the steady state of the rated point, recording all
+controller signals.
+
+``--controller openloop``: the references of the phasor steady state have no energy or
+circulating-current control, so the small O(dt) biases of the sampled modulator
+(``docs/validation.md``, check 4) would charge the arms until the solver guard stops the run
+after about 0.8 s. The benchmark
 therefore trims the open loop before timing: the U_diff phasor is advanced by the
 modulator's delay w (dt/2 + T_s/2 + delay T_s) and then, with a few 0.3 s runs (chord
 iteration), the DC part A and the phase are corrected so that the mean DC circulating
@@ -48,10 +55,6 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "engine.json"
 
 
-class ControllerUnavailable(RuntimeError):
-    """The requested controller kind does not exist yet."""
-
-
 def machine_info() -> dict:
     """Machine description: CPU model (lscpu), nproc, Python and library versions."""
     model = platform.processor() or ""
@@ -81,28 +84,30 @@ def grid_table(p: MMCParams) -> np.ndarray:
 
 
 def paper_controller(p: MMCParams, cfg: SimConfig):
-    """Closed-loop controller of the paper (``ctrl_kind = 1``), once it exists.
+    """Closed-loop controller of the paper (``ctrl_kind = 1``), built as ``simulate`` does.
 
-    Raises
-    ------
-    ControllerUnavailable
-        Until ``mmcsim.control.paper`` provides ``engine_arguments(params, op, cfg)``
-        returning ``(ctrl_kind, cstate, cpar, n_out, rec_names)``.
+    Returns
+    -------
+    ctrl_kind, cstate, cpar, n_out, rec_names
+        Arguments of :func:`mmcsim.sim.engine.run_engine` (default ``ControlConfig``:
+        Method 4, balanced grid, steady-state start at the rated point).
     """
-    try:
-        from mmcsim.control import paper  # type: ignore[attr-defined]
-    except ImportError as exc:
-        raise ControllerUnavailable(
-            "controller 'paper' (ctrl_kind=1) is not available yet: mmcsim.control.paper "
-            "does not exist"
-        ) from exc
-    fn = getattr(paper, "engine_arguments", None)
-    if fn is None:
-        raise ControllerUnavailable(
-            "mmcsim.control.paper has no engine_arguments(params, op, cfg); adapt "
-            "benchmarks/bench_engine.py::paper_controller to its interface"
-        )
-    return fn(p, OperatingPoint(), cfg)
+    from mmcsim.control.controller import (
+        N_OUT,
+        REC_NAMES,
+        ControlConfig,
+        controller_initial_state,
+        controller_params,
+    )
+    from mmcsim.sim.kernel import CTRL_PAPER
+
+    cc = ControlConfig(T_s=cfg.T_s)
+    op = OperatingPoint()
+    ss = steady_state(p, op)
+    frt = np.array([[0.0, np.nan, np.nan]])
+    cpar = controller_params(p, op, cc, frt, cfg.delay_samples)
+    cstate = controller_initial_state(p, cpar, ss, cc)
+    return CTRL_PAPER, cstate, cpar, N_OUT, list(REC_NAMES)
 
 
 def _openloop_run(p, cfg, A, U_diff, t_end=None):
@@ -184,11 +189,17 @@ def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
         A, Ud, trim = trim_openloop(p, cfg)
         ctrl_kind, cstate, cpar, n_out, names = 0, np.zeros(1), openloop_params(
             p.omega, A, Ud), 8, []
-    tracemalloc.start()
+    # timed without tracemalloc: numba's runtime allocates through the raw Python allocator,
+    # which tracemalloc hooks, so the closed loop's small per-call arrays would be traced and
+    # the run would be about 3x slower; the memory is measured in a second, untimed run
+    cstate0 = cstate.copy()
     t0 = time.perf_counter()
     out = run_engine(p, cfg, grid_table(p), ctrl_kind, cstate, cpar, n_out, names,
                      raise_on_bound=False)
     wall_total = time.perf_counter() - t0
+    tracemalloc.start()
+    run_engine(p, cfg, grid_table(p), ctrl_kind, cstate0, cpar, n_out, names,
+               raise_on_bound=False)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     n_steps = int(round(out.stop_time / cfg.dt))
@@ -213,7 +224,7 @@ def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
     }
 
 
-def compile_probe(model: str) -> None:
+def compile_probe(model: str, controller: str = "paper") -> None:
     """Child process: time the first and the second call of a short run, print JSON."""
     p = MMCParams()
     ss = steady_state(p, OperatingPoint())
@@ -221,13 +232,16 @@ def compile_probe(model: str) -> None:
     res = {}
     for label in ("first_call_s", "second_call_s"):
         t0 = time.perf_counter()
-        run_engine(p, cfg, grid_table(p), 0, np.zeros(1),
-                   openloop_params(p.omega, ss.A, ss.U_diff), 8, [])
+        if controller == "paper":
+            run_engine(p, cfg, grid_table(p), *paper_controller(p, cfg))
+        else:
+            run_engine(p, cfg, grid_table(p), 0, np.zeros(1),
+                       openloop_params(p.omega, ss.A, ss.U_diff), 8, [])
         res[label] = time.perf_counter() - t0
     print(json.dumps(res))
 
 
-def measure_compile(model: str) -> dict:
+def measure_compile(model: str, controller: str = "paper") -> dict:
     """Cold compile (empty NUMBA_CACHE_DIR) and cached load, each in a fresh process."""
     res = {}
     env = dict(os.environ)
@@ -238,7 +252,8 @@ def measure_compile(model: str) -> dict:
                 e["NUMBA_CACHE_DIR"] = cache
             else:
                 e.pop("NUMBA_CACHE_DIR", None)
-            out = subprocess.run([sys.executable, __file__, "--_compile-probe", model],
+            out = subprocess.run([sys.executable, __file__, "--_compile-probe", model,
+                                  "--controller", controller],
                                  capture_output=True, text=True, env=e, check=True)
             res[label] = json.loads(out.stdout.strip().splitlines()[-1])
     return res
@@ -247,7 +262,7 @@ def measure_compile(model: str) -> dict:
 def main(argv=None) -> int:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--controller", choices=("openloop", "paper"), default="openloop")
+    ap.add_argument("--controller", choices=("openloop", "paper"), default="paper")
     ap.add_argument("--t-end", type=float, default=7.0, help="simulated s per model")
     ap.add_argument("--sweep-t-end", type=float, default=1.0,
                     help="simulated s per N of the per-submodule sweep")
@@ -257,17 +272,11 @@ def main(argv=None) -> int:
     ap.add_argument("--_compile-probe", dest="probe", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.probe:
-        compile_probe(args.probe)
+        compile_probe(args.probe, args.controller)
         return 0
 
     p = MMCParams()
     base = SimConfig(t_end=args.t_end)
-    try:
-        if args.controller == "paper":
-            paper_controller(p, base)
-    except ControllerUnavailable as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
 
     result = {"machine": machine_info(), "controller": args.controller,
               "config": {"dt": base.dt, "T_s": base.T_s, "rec_dt": base.rec_dt,
@@ -276,11 +285,15 @@ def main(argv=None) -> int:
               "compile": {}, "models": {}, "submodule_vs_N": []}
     if not args.no_compile:
         for model in ("averaged", "submodule"):
-            result["compile"][model] = measure_compile(model)
+            result["compile"][model] = measure_compile(model, args.controller)
     # warm up in this process (loads the cache)
     for model in ("averaged", "submodule"):
-        _openloop_run(p, replace(base, model=model), steady_state(p, OperatingPoint()).A,
-                      steady_state(p, OperatingPoint()).U_diff, t_end=0.001)
+        warm = replace(base, model=model, t_end=0.001)
+        if args.controller == "paper":
+            run_engine(p, warm, grid_table(p), *paper_controller(p, warm))
+        else:
+            _openloop_run(p, warm, steady_state(p, OperatingPoint()).A,
+                          steady_state(p, OperatingPoint()).U_diff)
     for model in ("averaged", "submodule"):
         result["models"][model] = timed_run(p, replace(base, model=model), args.controller)
     for n in args.sweep_n:
