@@ -313,3 +313,35 @@ def write_config(sc: Scenario, folder: str | os.PathLike,
     p_toml = write_text_atomic(folder / "config.toml", scenario_toml(sc, signals))
     p_json = write_text_atomic(folder / "config.json", json.dumps(d, indent=2) + "\n")
     return p_toml, p_json
+
+
+def parse_set_overrides(items: list[str] | None) -> dict[str, Any]:
+    """Parse command-line overrides ``section.key=value`` (or top-level ``key=value``).
+
+    Values are read as TOML values (``1.5``, ``true``, ``"text"``, ``[0.1, 0.2]``); anything
+    that is not valid TOML is taken as a string, so ``fault.sag_type=D`` works unquoted.
+
+    Returns
+    -------
+    dict
+        ``{section: {key: value}}`` and ``{key: value}`` for top-level keys.
+    """
+    out: dict[str, Any] = {}
+    for it in items or []:
+        if "=" not in it:
+            raise ValueError(f"parameter '--set' = {it!r} is not allowed: write "
+                             "section.key=value, e.g. control.I_sum_max=0.3")
+        key, val = (s.strip() for s in it.split("=", 1))
+        try:
+            v = tomllib.loads(f"v = {val}")["v"]
+        except tomllib.TOMLDecodeError:
+            v = val
+        if "." in key:
+            sec, name = key.split(".", 1)
+            if not isinstance(out.setdefault(sec, {}), dict):
+                raise ValueError(f"parameter '--set' = {it!r} is not allowed: {sec!r} was "
+                                 "also given as a value")
+            out[sec][name] = v
+        else:
+            out[key] = v
+    return out

@@ -61,6 +61,8 @@ def _scaling(v: np.ndarray, imax: int) -> tuple[float, float]:
         a = max(abs(b), 1.0) / imax
     else:
         a = half / imax * (1.0 + 1e-9)
+        if abs(b) < 1e-6 * half:
+            b = 0.0
     a_s, b_s = _fmt(a), _fmt(b)
     return float(a_s), float(b_s)
 
