@@ -196,11 +196,12 @@ class ControlConfig:
         Grid current magnitude limit in pu.
     I_sum_max : float
         Limit of the AC additive current references (RMS per phase) in pu of the rated current.
-        A fundamental-frequency additive current I makes every arm's energy oscillate by
-        U_dc I / (sqrt(2) omega) (the DC part of the arm voltage times the AC current); the
-        default 0.2 pu keeps that at 0.11 E_arm,n, half of the rated-point ripple (about
-        0.24 E_arm,n), so that the currents meant to balance the arms do not themselves push
-        the submodule voltages out of their band (``docs/control.md``).
+        Default 0.5 pu, from the arm current rating: at the rated point an arm carries
+        sqrt(I_dc^2 + (I_s/2)^2) = 1.02 kA RMS, and 0.5 pu more AC additive current raises it to
+        1.35 kA, a 1.3x overload for the duration of a fault. Note the energy side: a
+        fundamental additive current I makes every arm's energy oscillate by
+        U_dc I / (sqrt(2) omega), 0.28 E_arm,n at 0.5 pu; ``docs/reproduction.md`` shows how
+        the outcomes change with a 0.2 pu limit.
     U0_kp, U0_ki : float
         U_diff^0DC PI gains (paper: 0.25, dimensionless; 12 1/s).
     U0_margin : float
@@ -241,7 +242,7 @@ class ControlConfig:
     f_E_horizontal: float = 5.0
     f_E_vertical: float = 5.0
     i_lim: float = 1.0
-    I_sum_max: float = 0.2
+    I_sum_max: float = 0.5
     U0_kp: float = KP_PAPER
     U0_ki: float = KI_PAPER
     U0_margin: float = 0.05
