@@ -1,0 +1,267 @@
+"""Result files and exports: netCDF round trip and atomicity, COMTRADE read back with the
+independent ``comtrade`` package, CSV, TOML scenario files."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from mmcsim.config import (
+    dumps_toml,
+    load_scenario_file,
+    loads_scenario,
+    parse_set_overrides,
+    scenario_toml,
+    write_config,
+)
+from mmcsim.io import load_result, save_result, write_comtrade, write_metrics_csv, write_signals_csv
+from mmcsim.io.comtrade import INT_RANGE, quantisation_steps
+from mmcsim.io.signals import parse_signal_specs, resample, select_channels
+from mmcsim.studies import paper_scenario
+
+comtrade = pytest.importorskip("comtrade")
+
+SIGNALS = "u_g,i_s,i_arm:ua,lb,i_dc,E_ul_f,U0dc"
+
+
+@pytest.fixture(scope="module")
+def ds() -> xr.Dataset:
+    sc = paper_scenario("ac_C", method=4, model="averaged", rec_dt=2e-4).with_(
+        sim={"t_end": 0.3}, fault={"t_start": 0.1, "t_clear": 0.2})
+    return sc.run()
+
+
+# --- netCDF --------------------------------------------------------------------------------
+
+def test_netcdf_round_trip_identical(ds, tmp_path):
+    p = save_result(ds, tmp_path / "sub" / "result.nc")
+    back = load_result(p)
+    prov = ("dependency_versions", "resolved_config_json", "created_utc")
+    for k in prov:
+        assert k in back.attrs
+    expected = ds.copy()
+    expected.attrs.update({k: back.attrs[k] for k in prov})
+    xr.testing.assert_identical(back, expected)
+    for v in ds.data_vars:
+        assert back[v].dtype == ds[v].dtype
+        np.testing.assert_array_equal(back[v].values, ds[v].values)
+    deps = json.loads(back.attrs["dependency_versions"])
+    assert {"python", "numpy", "numba", "xarray", "h5netcdf"} <= set(deps)
+    assert back.attrs["mmcsim_version"] == ds.attrs["mmcsim_version"]
+    assert json.loads(back.attrs["resolved_config_json"])["sim"]["t_end"] == 0.3
+    assert list(tmp_path.joinpath("sub").iterdir()) == [p]  # no temporary left behind
+
+
+def test_netcdf_interrupted_write_leaves_no_file(ds, tmp_path, monkeypatch):
+    target = tmp_path / "result.nc"
+
+    def broken(self, path, *a, **kw):
+        with open(path, "wb") as fh:
+            fh.write(b"\x89HDF half a file")
+        raise KeyboardInterrupt("simulated interruption")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken)
+    with pytest.raises(KeyboardInterrupt):
+        save_result(ds, target)
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_netcdf_failed_rewrite_keeps_old_file(ds, tmp_path, monkeypatch):
+    target = save_result(ds, tmp_path / "result.nc")
+    before = target.read_bytes()
+
+    def broken(self, path, *a, **kw):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken)
+    with pytest.raises(OSError):
+        save_result(ds, target)
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["result.nc"]
+
+
+def test_load_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no result file"):
+        load_result(tmp_path / "nope.nc")
+
+
+# --- COMTRADE ------------------------------------------------------------------------------
+
+CASES = [(1999, "ASCII"), (1999, "BINARY"), (2013, "ASCII"), (2013, "BINARY"),
+         (2013, "BINARY32")]
+
+
+@pytest.mark.parametrize(("rev", "fmt"), CASES)
+def test_comtrade_read_back_within_one_step(ds, tmp_path, rev, fmt):
+    rate = 4000.0
+    cfg, dat = write_comtrade(ds, tmp_path / "rec", signals=SIGNALS, rate=rate, rev=rev,
+                              data_format=fmt, station="Test station")
+    rec = comtrade.load(str(cfg), str(dat), use_double_precision=True)
+    chans = select_channels(ds, SIGNALS)
+    t_ref, v_ref = resample(ds.time.values, np.vstack([c.values for c in chans]), rate)
+    assert rec.rev_year == str(rev)
+    assert rec.ft == fmt
+    assert rec.station_name == "Test station"
+    assert rec.analog_count == len(chans) == 13
+    assert rec.analog_channel_ids == [c.name for c in chans]
+    assert rec.total_samples == t_ref.size
+    assert rec.frequency == 50.0
+    assert rec.cfg.sample_rates == [[rate, t_ref.size]]
+    assert rec.cfg.timemult == 1.0
+    assert rec.trigger_time == pytest.approx(0.1, abs=1e-6)  # the fault inception
+    np.testing.assert_allclose(np.asarray(rec.time), t_ref, atol=1e-6)
+    steps = quantisation_steps(cfg)
+    units = [ch.uu for ch in rec.cfg.analog_channels]
+    assert units[:3] == ["V"] * 3 and units[3] == "A"
+    for i, c in enumerate(chans):
+        ach = rec.cfg.analog_channels[i]
+        assert (ach.cmin, ach.cmax) == (-INT_RANGE[fmt], INT_RANGE[fmt])
+        assert ach.pors == "P"
+        err = np.max(np.abs(np.asarray(rec.analog[i]) - v_ref[i]))
+        assert err <= steps[c.name], (c.name, err, steps[c.name])
+        # the scaling uses the integer range: the step is about range / (2 * INT_RANGE)
+        span = np.ptp(v_ref[i])
+        if span > 0:
+            assert steps[c.name] <= 1.01 * span / (2 * INT_RANGE[fmt])
+    lines = cfg.read_bytes().split(b"\r\n")
+    assert lines[0].endswith(str(rev).encode())
+    assert lines[1] == b"13,13A,0D"
+    n_tail = 2 if rev == 2013 else 0
+    assert lines[-3 - n_tail] == fmt.encode() and lines[-2 - n_tail] == b"1"
+    if rev == 2013:
+        assert lines[-3:-1] == [b"0,0", b"0,0"]
+
+
+def test_comtrade_binary_layout(ds, tmp_path):
+    cfg, dat = write_comtrade(ds, tmp_path / "b", signals="i_dc,u_g:a", rate=1000, rev=1999,
+                              data_format="BINARY")
+    raw = np.fromfile(dat, dtype=[("n", "<u4"), ("t", "<u4"), ("x", "<i2", (2,))])
+    assert raw["n"][0] == 1 and np.all(np.diff(raw["n"]) == 1)
+    np.testing.assert_array_equal(raw["t"], np.arange(raw.size) * 1000)  # us at 1 kHz
+    assert np.abs(raw["x"]).max() <= 32767 and np.abs(raw["x"]).max() >= 32760
+
+
+def test_comtrade_rejects_bad_options(ds, tmp_path):
+    with pytest.raises(ValueError, match="BINARY32"):
+        write_comtrade(ds, tmp_path / "x", rev=1999, data_format="BINARY32")
+    with pytest.raises(ValueError, match="'rev'"):
+        write_comtrade(ds, tmp_path / "x", rev=2001)
+    with pytest.raises(ValueError, match="available are"):
+        write_comtrade(ds, tmp_path / "x", signals="nonsense")
+    with pytest.raises(ValueError, match="component 'x'"):
+        write_comtrade(ds, tmp_path / "x", signals="i_s:x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_signal_specs():
+    assert parse_signal_specs("u_g, i_arm:ua,lb i_dc") == ["u_g", "i_arm:ua,lb", "i_dc"]
+    assert parse_signal_specs(["u_g,i_s"]) == ["u_g", "i_s"]
+
+
+# --- CSV -----------------------------------------------------------------------------------
+
+def test_signals_csv(ds, tmp_path):
+    p = write_signals_csv(ds, tmp_path / "s.csv", signals="i_s,i_dc,E_ul_f:b")
+    df = pd.read_csv(p)
+    assert list(df.columns) == ["time [s]", "i_s_a [A]", "i_s_b [A]", "i_s_c [A]", "i_dc [A]",
+                                "E_ul_f_b [J]"]
+    np.testing.assert_allclose(df["i_s_b [A]"], ds["i_s"].sel(phase="b").values, rtol=1e-8)
+    np.testing.assert_allclose(df.iloc[:, 5], ds["E_ul_f"].sel(phase="b").values, rtol=1e-8,
+                               atol=1e-6)
+    p2 = write_signals_csv(ds, tmp_path / "r.csv", signals="i_dc", rate=1000)
+    df2 = pd.read_csv(p2)
+    assert len(df2) == 300
+    np.testing.assert_allclose(df2["time [s]"], np.arange(300) / 1000, atol=1e-12)
+
+
+def test_metrics_csv(tmp_path):
+    rows = [{"scenario": "ac_C", "method": 4, "status": "completed", "tripped": False,
+             "trip_time_s": math.nan, "peak_E_ul_rel": 0.25},
+            {"scenario": "ac_C", "method": 1, "status": "tripped", "tripped": True,
+             "trip_time_s": 1.25, "peak_E_ul_rel": 0.9}]
+    p = write_metrics_csv(rows, tmp_path / "m.csv")
+    text = p.read_text().splitlines()
+    assert text[0] == "scenario,method,status,tripped,trip_time_s,peak_E_ul_rel"
+    assert text[1] == "ac_C,4,completed,false,,0.25"
+    assert text[2] == "ac_C,1,tripped,true,1.25,0.9"
+
+
+# --- TOML scenario files -------------------------------------------------------------------
+
+def test_toml_round_trip_of_resolved_config(tmp_path):
+    sc = paper_scenario("internal_D_dev10", method=2, model="averaged")
+    assert loads_scenario(scenario_toml(sc)).scenario == sc
+    pt, pj = write_config(sc, tmp_path, signals=("u_g", "i_s"))
+    sf = load_scenario_file(pt)
+    assert sf.scenario == sc and sf.signals == ("u_g", "i_s")
+    assert json.loads(pj.read_text())["control"]["method"] == 2
+
+
+def test_toml_base_method_model_and_overrides():
+    text = """
+base = "ac_D"
+method = 1
+model = "submodule"
+name = "mine"
+[sim]
+t_end = 1.0
+[fault]
+t_clear = 0.9
+[control]
+v_sm_max = 1.3
+[output]
+signals = ["u_g", "E_ul_f"]
+"""
+    sf = loads_scenario(text)
+    sc = sf.scenario
+    assert (sc.name, sc.control.method, sc.sim.model) == ("mine", 1, "submodule")
+    assert (sc.fault.kind, sc.fault.sag_type, sc.fault.t_clear) == ("bollen", "D", 0.9)
+    assert sc.sim.t_end == 1.0 and sc.control.v_sm_max == 1.3
+    assert sf.signals == ("u_g", "E_ul_f")
+
+
+@pytest.mark.parametrize(("text", "needles"), [
+    ("colour = 1", ["'colour'", "allowed"]),
+    ("[params]\nNN = 3", ["'NN'", "[params]", "allowed"]),
+    ("[params]\nN = 0", ["'params.N'", "= 0", "integer >= 1"]),
+    ("[sim]\nt_end = -1.0", ["'sim.t_end'", "-1.0", "> 0"]),
+    ("[control]\nmethod = 7", ["'control.method'", "7", "0, 1, 2, 3 or 4"]),
+    ("method = 7", ["'method'", "7", "0, 1, 2, 3 or 4"]),
+    ("base = 'ac_X'", ["'base'", "'ac_X'", "ac_C"]),
+    ("model = 'fast'", ["'model'", "'fast'", "averaged"]),
+    ("[fault]\nkind = 'bollen'\nV = 2.0", ["'fault.V'", "2.0", "[0, 1]"]),
+    ("[output]\nsignal = ['u_g']", ["'signal'", "[output]"]),
+    ("method = 2\n[control]\nmethod = 3", ["'method'", "contradicts"]),
+    ("[sim\nt_end = 1", ["not valid TOML"]),
+])
+def test_toml_errors_name_the_key(text, needles):
+    with pytest.raises(ValueError) as exc:
+        loads_scenario(text, source="case.toml")
+    msg = str(exc.value)
+    assert msg.startswith("case.toml: ")
+    for n in needles:
+        assert n in msg, (n, msg)
+
+
+def test_dumps_toml_plain_types():
+    d = {"a": 1, "b": 2.5, "c": True, "s": 'q"uote\\n', "l": [1.0, 2.0], "inf": math.inf,
+         "none": None, "t": {"x": 1e-5, "y": "z", "u": {"k": [True, False]}}}
+    back = tomllib.loads(dumps_toml(d, header="hello"))
+    d.pop("none")
+    assert back == d
+
+
+def test_parse_set_overrides():
+    assert parse_set_overrides(["sim.t_end=0.5", "fault.sag_type=D", "method=2",
+                                "control.protection=false"]) == {
+        "sim": {"t_end": 0.5}, "fault": {"sag_type": "D"}, "method": 2,
+        "control": {"protection": False}}
+    with pytest.raises(ValueError, match="section.key=value"):
+        parse_set_overrides(["t_end"])
