@@ -1,0 +1,140 @@
+"""Plot functions: handles, artists, fault shading, per-unit labels; Result.plot kinds."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from mmcsim import plots  # noqa: E402
+from mmcsim.results import PLOT_KINDS, Result  # noqa: E402
+from mmcsim.studies import paper_scenario  # noqa: E402
+
+
+def _short(method: int = 4, **control):
+    sc = paper_scenario("ac_C", method=method, model="averaged", rec_dt=2e-4).with_(
+        sim={"t_end": 0.3}, fault={"t_start": 0.1, "t_clear": 0.2}, control=control or {})
+    return Result.run(sc)
+
+
+@pytest.fixture(scope="module")
+def res() -> Result:
+    return _short()
+
+
+@pytest.fixture(autouse=True)
+def _no_show(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("plt.show() must never be called")
+
+    monkeypatch.setattr(plt, "show", boom)
+    yield
+    plt.close("all")
+
+
+def _fault_extent(patch):
+    if isinstance(patch, matplotlib.patches.Rectangle):
+        return patch.get_x(), patch.get_x() + patch.get_width()
+    xy = np.asarray(patch.get_xy())
+    return float(xy[:, 0].min()), float(xy[:, 0].max())
+
+
+CASES = [
+    ("plot_grid_voltage", {}, ["$u_{g,a}$", "$u_{g,b}$", "$u_{g,c}$"], "pu of 265 kV"),
+    ("plot_grid_current", {}, ["$i_{s,a}$", "$i_{s,b}$", "$i_{s,c}$"], "pu of 2.51 kA"),
+    ("plot_arm_currents", {}, ["ua", "ub", "uc", "la", "lb", "lc"], "pu of 2.51 kA"),
+    ("plot_arm_voltages", {}, ["ua", "ub", "uc", "la", "lb", "lc"], "pu of 640 kV"),
+    ("plot_arm_voltages", {"which": "v_sum"}, ["ua", "lc"], "pu of 640 kV"),
+    ("plot_energies", {"kind": "vertical"},
+     [r"$E_{u\to l}^a$", r"$E_{u\to l}^b$", r"$E_{u\to l}^c$"], "pu of $E_{arm,n}$"),
+    ("plot_energies", {"kind": "horizontal"}, [r"$E_{a\to b}$", r"$E_{a\to c}$"],
+     "pu of $E_{arm,n}$"),
+    ("plot_energies", {"kind": "all"}, [r"$E_{u\to l}^a$", r"$E_{a\to c}$"], "MJ"),
+    ("plot_udiff0", {}, [r"$U_{diff}^{0DC}$", "bound, cycle min."], "[kV]"),
+    ("plot_sm_spread", {}, ["highest", "mean", "lowest"], "pu of $U_{dc}/N$"),
+    ("plot_sm_spread", {"per_arm": True}, ["ua", "lc"], "pu of $U_{dc}/N$"),
+]
+
+
+@pytest.mark.parametrize(("func", "kw", "labels", "unit"), CASES)
+def test_plot_functions_return_handles(res, func, kw, labels, unit):
+    h = getattr(plots, func)(res, **kw)
+    assert isinstance(h, plots.PlotHandles)
+    assert isinstance(h.fig, Figure) and h.ax in h.fig.axes
+    for lab in labels:
+        assert lab in h.lines, (lab, list(h.lines))
+        assert h.lines[lab] in h.ax.get_lines()
+        assert h.lines[lab].get_xdata().size > 10
+    assert unit in h.ax.get_ylabel()
+    assert h.ax.get_xlabel() == "time [s]"
+    assert h.fault is not None
+    x0, x1 = _fault_extent(h.fault)
+    assert (x0, x1) == pytest.approx((0.1, 0.2))
+    leg = h.ax.get_legend()
+    assert leg is not None and "fault" in [t.get_text() for t in leg.get_texts()]
+
+
+def test_plot_into_given_axes(res):
+    fig, axs = plt.subplots(1, 2)
+    h1 = plots.plot_grid_current(res, ax=axs[0], tlim=(0.09, 0.13))
+    h2 = plots.plot_udiff0(res.to_xarray(), ax=axs[1])
+    assert h1.fig is fig and h1.ax is axs[0] and h2.ax is axs[1]
+    assert axs[0].get_xlim() == pytest.approx((0.09, 0.13))
+    x = h1.lines["$i_{s,a}$"].get_xdata()
+    assert x.min() >= 0.09 - 1e-3 and x.max() <= 0.13 + 1e-3
+    assert len(fig.axes) == 2
+
+
+def test_per_unit_scaling_of_grid_current(res):
+    h = plots.plot_grid_current(res)
+    y = h.lines["$i_{s,a}$"].get_ydata()
+    p = res.params
+    np.testing.assert_allclose(y, res["i_s"].sel(phase="a").values / (np.sqrt(2) * p.I_base))
+    assert 0.8 < np.max(np.abs(y)) < 1.2  # rated current at the rated point
+
+
+def test_summary_and_result_plot_kinds(res):
+    fig = res.plot("summary")
+    assert isinstance(fig, Figure) and len(fig.axes) == 6
+    assert "ac_C" in fig._suptitle.get_text()
+    for ax in fig.axes:
+        assert any(isinstance(p, matplotlib.patches.Polygon | matplotlib.patches.Rectangle)
+                   for p in ax.patches), ax.get_title()
+    for kind in PLOT_KINDS:
+        assert isinstance(res.plot(kind), Figure)
+    with pytest.raises(ValueError, match="'kind'"):
+        res.plot("pie")
+
+
+def test_trip_is_marked():
+    r = _short(v_sm_max=1.1)
+    assert r.tripped
+    h = plots.plot_energies(r)
+    trip = [ln for ln in h.ax.get_lines() if ln.get_label().startswith("trip")]
+    assert trip and trip[0].get_xdata()[0] == pytest.approx(r.stop_time)
+    assert "TRIPPED" in r.plot("summary")._suptitle.get_text()
+
+
+def test_method_comparison(res):
+    other = _short(method=0)
+    h = plots.plot_method_comparison([res, other])
+    assert set(h.lines) == {"Method 4", "Method 0"}
+    y4 = h.lines["Method 4"].get_ydata()
+    En = res.params.E_arm_nom
+    np.testing.assert_allclose(y4, np.max(np.abs(res["E_ul_f"].values), axis=1) / En)
+    assert h.fault is not None
+    h2 = plots.plot_method_comparison({"A": res, "B": other}, quantity="udiff0")
+    assert set(h2.lines) == {"A", "B"} and "kV" in h2.ax.get_ylabel()
+    with pytest.raises(ValueError):
+        plots.plot_method_comparison({})
+
+
+def test_save_figure_atomic(res, tmp_path):
+    plots.save_figure(res.plot("udiff0"), tmp_path / "f.png")
+    assert (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
