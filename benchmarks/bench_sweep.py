@@ -1,0 +1,138 @@
+"""Sweep benchmark (issue 7): survival maps of >= 1000 arm-averaged 1.5 s runs on this machine.
+
+Runs the built-in map studies (``mmcsim.sweep.study.preset_study``) with the default joblib
+backend on all local cores: every run is an arm-averaged simulation of 1.5 simulated seconds
+(fault at 0.5 s, cleared at 1.25 s, controller of the paper, protection on; a run that trips
+stops early). Reports wall time, runs per minute, warm-up and per-run wall-time statistics
+(``timing.csv``), outcome counts per method, writes ``benchmarks/results/sweep.json`` and
+copies the map figures into ``docs/figures/``.
+
+Usage::
+
+    PYTHONPATH=src python benchmarks/bench_sweep.py [--presets sequence bollen]
+        [--resolution fine] [--jobs 2] [--out /tmp/mmcsim_bench_sweep]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from mmcsim.sweep import load_results, run_sweep  # noqa: E402
+from mmcsim.sweep.maps import make_maps  # noqa: E402
+from mmcsim.sweep.study import preset_study  # noqa: E402
+
+
+def git_state() -> dict:
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True).stdout
+    return {"commit": git("rev-parse", "HEAD").strip(),
+            "dirty_simulator_files": sorted(
+                line[3:] for line in git("status", "--porcelain", "src/mmcsim").splitlines()
+                if not line[3:].startswith("src/mmcsim/sweep"))}
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
+    study = preset_study(preset, resolution)
+    folder = out / study.name
+    if folder.exists():
+        shutil.rmtree(folder)
+    points = study.points()
+    n_unique = len({p.run_id for p in points})
+    print(f"{study.name}: {study.size} grid points, {n_unique} distinct runs "
+          f"(axes {dict(zip(study.axes, study.shape, strict=True))})", flush=True)
+    t0 = time.perf_counter()
+    res = run_sweep(study, folder, backend="joblib", n_jobs=jobs, progress=True)
+    wall = time.perf_counter() - t0
+    with (folder / "timing.csv").open() as fh:
+        walls = [float(r["wall_s"]) for r in csv.DictReader(fh)]
+    df = load_results(folder)
+    counts = {}
+    for m, sub in df.groupby("control.method"):
+        vc = sub["outcome"].value_counts()
+        counts[f"method_{m}"] = {k: int(v) for k, v in vc.items()}
+    t_fig = time.perf_counter()
+    figs = make_maps(folder)
+    t_fig = time.perf_counter() - t_fig
+    copied = []
+    for f in figs:
+        if f.suffix == ".png":
+            dst = ROOT / "docs" / "figures" / f"sweep_{study.name}_{f.name}"
+            shutil.copyfile(f, dst)
+            copied.append(str(dst.relative_to(ROOT)))
+    sim_s = study.base.sim.t_end
+    out_d = {
+        "study": study.name,
+        "grid_points": study.size,
+        "runs": res.n_run,
+        "failed": res.n_failed,
+        "simulated_s_per_run": sim_s,
+        "model": study.base.sim.model,
+        "fault": {"t_start": study.base.fault.t_start, "t_clear": study.base.fault.t_clear},
+        "backend": "joblib",
+        "workers": jobs,
+        "wall_s": round(wall, 2),
+        "runs_per_min": round(60.0 * res.n_run / wall, 1),
+        "run_wall_s": {"median": round(statistics.median(walls), 4),
+                       "p90": round(float(np.percentile(walls, 90)), 4),
+                       "max": round(max(walls), 4), "sum": round(sum(walls), 1)},
+        "parallel_efficiency": round(sum(walls) / (jobs * wall), 3),
+        "maps_wall_s": round(t_fig, 2),
+        "outcomes": counts,
+        "figures": copied,
+    }
+    print(json.dumps(out_d, indent=1), flush=True)
+    return out_d
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--presets", nargs="+", default=["sequence", "bollen"])
+    ap.add_argument("--resolution", default="fine")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--out", type=Path, default=Path("/tmp/mmcsim_bench_sweep"))
+    ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "sweep.json")
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    code = git_state()
+    results = [bench_one(p, a.resolution, a.jobs, a.out) for p in a.presets]
+    doc = {
+        "machine": {"cpu_model": cpu_model(), "nproc": os.cpu_count(),
+                    "affinity": len(os.sched_getaffinity(0)), "python": platform.python_version(),
+                    "numpy": np.__version__, "numba": numba.__version__,
+                    "platform": platform.platform()},
+        "code": code,
+        "benchmarks": results,
+    }
+    a.json.parent.mkdir(parents=True, exist_ok=True)
+    a.json.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {a.json}")
+
+
+if __name__ == "__main__":
+    main()

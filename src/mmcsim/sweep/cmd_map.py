@@ -1,0 +1,6 @@
+"""``mmcsim map`` in the ``add_arguments(parser)`` / ``main(args)`` form of ``mmcsim.cli``."""
+
+from mmcsim.sweep.cli import add_map_arguments as add_arguments
+from mmcsim.sweep.cli import map_main as main
+
+__all__ = ["add_arguments", "main"]

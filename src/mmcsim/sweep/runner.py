@@ -1,0 +1,444 @@
+"""Run a study: serial, joblib (local cores) or Dask distributed, behind one code path.
+
+Every backend turns the pending grid points into a stream of result rows *in completion order*;
+one consumer appends each row to ``results.csv`` (flush + fsync, so a killed sweep loses no
+finished run), optionally writes the run's dataset atomically to ``runs/<run_id>.nc``, and
+updates the progress bar. When the stream is exhausted the table is rewritten sorted by grid
+index, atomically, so the final file is independent of the backend, the number of workers and
+the completion order. ``resume=True`` reads the existing table and skips the finished run ids.
+
+A failing run (invalid parameters, an exception in the engine) is recorded with
+``outcome = "error"`` and its message in ``error``; a numerical blow-up is recorded with the
+engine's status (``outcome = "blow-up"``). Neither stops the sweep.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mmcsim.sweep.study import GridPoint, Study
+
+TABLE_NAME = "results.csv"
+TIMING_NAME = "timing.csv"
+BACKENDS = ("serial", "joblib", "dask")
+
+_WARMED = False
+
+
+# ----------------------------------------------------------------------------- worker side
+def warm_up() -> float:
+    """Import the engine and run a tiny simulation once per process (loads the numba cache).
+
+    Returns
+    -------
+    float
+        Wall time of the warm-up in s (0 if the process was already warm).
+    """
+    global _WARMED
+    if _WARMED:
+        return 0.0
+    t0 = time.perf_counter()
+    from mmcsim.studies.scenario import scenario_from_dict
+
+    for model in ("averaged",):
+        scenario_from_dict({"sim": {"model": model, "t_end": 0.002, "rec_dt": 1e-3}}).run()
+    _WARMED = True
+    return time.perf_counter() - t0
+
+
+def outcome_of(row: dict) -> str:
+    """Classify a run: ``survives``, ``drifts``, ``trips``, ``blow-up`` or ``error``."""
+    if row.get("error"):
+        return "error"
+    if row.get("tripped"):
+        return "trips"
+    if row.get("status") not in ("completed", "tripped"):
+        return "blow-up"
+    if row.get("sustained_drift"):
+        return "drifts"
+    return "survives"
+
+
+def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
+              metrics: tuple, want_netcdf: bool) -> dict:
+    """Run one grid point (executed on the worker; never raises).
+
+    Parameters
+    ----------
+    run_id : str
+        The run id (returned unchanged).
+    scenario : dict or None
+        Resolved scenario dictionary, or None if the point did not validate.
+    overrides : dict
+        The point's overrides (only used to re-raise the validation error on the worker).
+    error : str
+        Validation error of the point ("" if valid).
+    metrics : tuple of str
+        Metric columns to return.
+    want_netcdf : bool
+        Also return the dataset as netCDF bytes (the client writes it).
+
+    Returns
+    -------
+    dict
+        ``run_id``, the metrics, ``outcome``, ``trip_delay_s``, ``error``, ``wall_s``,
+        ``worker`` and optionally ``netcdf`` (bytes).
+    """
+    from mmcsim.studies.metrics import run_metrics
+    from mmcsim.studies.scenario import scenario_from_dict
+
+    warm_up()
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"run_id": run_id}
+    try:
+        if scenario is None:
+            raise ValueError(error or "invalid scenario")
+        sc = scenario_from_dict(scenario)
+        ds = sc.run()
+        m = run_metrics(ds)
+        row.update({k: m[k] for k in metrics})
+        row["outcome"] = outcome_of(m)
+        t_trip = m["trip_time_s"]
+        row["trip_delay_s"] = float(f"{t_trip - sc.fault.t_start:.12g}") if (
+            m["tripped"] and sc.fault.kind != "none") else math.nan
+        row["error"] = ""
+        if want_netcdf:
+            row["netcdf"] = bytes(ds.to_netcdf(engine="h5netcdf"))
+    except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        row.update({k: "" for k in metrics})
+        row.update(outcome="error", trip_delay_s=math.nan,
+                   error=error or f"{type(exc).__name__}: {msg}")
+    row["wall_s"] = time.perf_counter() - t0
+    row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    return row
+
+
+def _task(p: GridPoint, study: Study) -> tuple:
+    return (p.run_id, p.scenario, p.overrides, p.error, tuple(study.metrics),
+            bool(study.save_netcdf))
+
+
+# ----------------------------------------------------------------------------- backends
+def _serial(tasks: list[tuple], **_: Any) -> Iterator[dict]:
+    for t in tasks:
+        yield run_point(*t)
+
+
+def _joblib(tasks: list[tuple], n_jobs: int | None = None, **_: Any) -> Iterator[dict]:
+    try:
+        from joblib import Parallel, delayed
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("the joblib backend needs joblib: pip install 'mmcsim[sweep]'") \
+            from exc
+    par = Parallel(n_jobs=n_jobs or -1, return_as="generator_unordered", batch_size=1,
+                   pre_dispatch="2*n_jobs")
+    yield from par(delayed(run_point)(*t) for t in tasks)
+
+
+def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,
+          **_: Any) -> Iterator[dict]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("the dask backend needs dask.distributed: pip install "
+                          "'mmcsim[dask]'") from exc
+    own = client is None
+    if own:
+        client = Client(scheduler) if scheduler else Client(processes=True)
+    token = os.urandom(4).hex()
+    futures = []
+    try:
+        client.run(warm_up)
+        futures = [client.submit(run_point, *t, key=f"mmcsim-run-{t[0]}-{token}-{i}",
+                                 pure=False) for i, t in enumerate(tasks)]
+        for fut in as_completed(futures):
+            res = fut.result()
+            fut.release()
+            yield res
+    finally:
+        for fut in futures:
+            if not fut.done():
+                fut.cancel()
+        if own:
+            client.close()
+
+
+_BACKEND_FUNCS = {"serial": _serial, "joblib": _joblib, "dask": _dask}
+
+
+# ----------------------------------------------------------------------------- table io
+def format_value(v: Any) -> str:
+    """Deterministic text of a table cell (floats by ``repr``, complex as ``re+imj``)."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "True" if v else "False"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v + 0.0)
+    if isinstance(v, complex):
+        return f"{format_value(v.real)}{'+' if v.imag >= 0 else '-'}" \
+               f"{format_value(abs(v.imag))}j"
+    if isinstance(v, (list, tuple)):
+        return json.dumps(list(v))
+    if hasattr(v, "item"):  # numpy scalar
+        return format_value(v.item())
+    return str(v)
+
+
+def _fsync_append(fh: io.TextIOBase, line: str) -> None:
+    fh.write(line)
+    fh.flush()
+    os.fsync(fh.fileno())
+
+
+def _csv_line(cells: list[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(cells)
+    return buf.getvalue()
+
+
+def read_table(path: str | Path) -> tuple[list[str], list[dict[str, str]]]:
+    """Read a sweep table as text cells, dropping a torn last line (interrupted write).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``results.csv``.
+
+    Returns
+    -------
+    header : list of str
+    rows : list of dict
+        Complete rows only.
+    """
+    text = Path(path).read_text()
+    if not text:
+        return [], []
+    complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+    rows = list(csv.reader(io.StringIO(complete)))
+    if not rows:
+        return [], []
+    header = rows[0]
+    out = [dict(zip(header, r, strict=True)) for r in rows[1:] if len(r) == len(header)]
+    return header, out
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_results(out_dir: str | Path):
+    """Load a sweep table as a :class:`pandas.DataFrame` (numbers parsed, sorted by index).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The sweep's output folder (or the path of ``results.csv``).
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    import pandas as pd
+
+    p = Path(out_dir)
+    if p.is_dir():
+        p = p / TABLE_NAME
+    df = pd.read_csv(p, keep_default_na=False, na_values=["nan"], dtype={"run_id": str,
+                                                                         "error": str})
+    for col in df.columns:
+        if df[col].dtype == object:
+            s = df[col]
+            if set(s.unique()) <= {"True", "False"}:
+                df[col] = s == "True"
+    return df.sort_values("index", kind="stable").reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------- driver
+@dataclass
+class SweepResult:
+    """Outcome of :func:`run_sweep`.
+
+    Attributes
+    ----------
+    path : Path
+        The table (``<out_dir>/results.csv``).
+    n_points, n_run, n_skipped, n_failed : int
+        Grid points, runs executed now, runs skipped as already finished (resume), failures
+        (``outcome == "error"``) among all rows.
+    wall_s : float
+        Wall time of this call.
+    backend : str
+        The backend used.
+    """
+
+    path: Path
+    n_points: int
+    n_run: int
+    n_skipped: int
+    n_failed: int
+    wall_s: float
+    backend: str
+
+    def table(self):
+        """Load the final table as a :class:`pandas.DataFrame`."""
+        return load_results(self.path)
+
+
+def run_sweep(
+    study: Study,
+    out_dir: str | Path,
+    backend: str = "joblib",
+    n_jobs: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    on_result: Callable[[dict, int], None] | None = None,
+) -> SweepResult:
+    """Run every point of a study and stream the results to ``out_dir``.
+
+    Parameters
+    ----------
+    study : Study
+        The sweep.
+    out_dir : str or Path
+        Output folder: ``results.csv`` (the table), ``timing.csv`` (wall time and worker per
+        run), ``study.json``, and ``runs/<run_id>.nc`` if the study saves datasets.
+    backend : {"joblib", "serial", "dask"}
+        Where runs execute. ``client`` or ``scheduler`` imply ``"dask"``.
+    n_jobs : int, optional
+        joblib worker processes (default: all cores).
+    client : dask.distributed.Client, optional
+        An existing Dask client (not closed here).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``); a client is opened and closed here.
+    resume : bool
+        Keep the rows of an existing table and run only the missing run ids. Without it an
+        existing table is an error (nothing is overwritten).
+    progress : bool
+        Show a tqdm bar (finished/total, failures, ETA).
+    on_result : callable, optional
+        ``on_result(row, n_done)`` after each row is on disk (a test hook: raising here
+        interrupts the sweep exactly as a crash would).
+
+    Returns
+    -------
+    SweepResult
+    """
+    t0 = time.perf_counter()
+    if client is not None or scheduler is not None:
+        backend = "dask"
+    if backend not in BACKENDS:
+        raise ValueError(f"parameter 'backend' = {backend!r} is not allowed: must be one of "
+                         f"{list(BACKENDS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = out / TABLE_NAME
+    timing = out / TIMING_NAME
+    header = list(study.columns)
+    points = study.points()
+    by_id: dict[str, list[GridPoint]] = {}
+    for p in points:
+        by_id.setdefault(p.run_id, []).append(p)
+
+    done: dict[int, dict[str, str]] = {}
+    if table.exists() and table.stat().st_size > 0:
+        if not resume:
+            raise ValueError(f"{table} exists: pass resume=True (--resume) to continue that "
+                             "sweep, or choose another output folder")
+        old_header, rows = read_table(table)
+        if old_header != header:
+            raise ValueError(f"{table} has columns {old_header}, this study writes {header}: "
+                             "the study changed; use another output folder")
+        valid = {p.run_id for p in points}
+        for r in rows:
+            if r["run_id"] in valid:
+                for p in by_id[r["run_id"]]:
+                    done[p.index] = {**r, "index": str(p.index),
+                                     **{k: format_value(v) for k, v in p.values.items()}}
+        # rewrite cleanly (drops a torn last line and rows of other grids)
+        _write_sorted(table, header, done)
+    else:
+        _atomic_write(table, _csv_line(header).encode())
+    (out / "study.json").write_text(json.dumps(study.to_dict(), indent=1, default=str))
+    if study.save_netcdf:
+        (out / "runs").mkdir(exist_ok=True)
+
+    pending_ids = [rid for rid, ps in by_id.items() if any(p.index not in done for p in ps)]
+    tasks = [_task(by_id[rid][0], study) for rid in pending_ids]
+    n_skipped = len(points) - sum(len(by_id[r]) for r in pending_ids)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(points), initial=n_skipped, unit="run", desc=study.name,
+                   dynamic_ncols=True)
+    n_failed = sum(1 for r in done.values() if r.get("outcome") == "error")
+    n_run = 0
+    new_timing = not timing.exists()
+    stream = _BACKEND_FUNCS[backend](tasks, n_jobs=n_jobs, client=client, scheduler=scheduler)
+    try:
+        with table.open("a", newline="") as fh, timing.open("a", newline="") as th:
+            if new_timing:
+                _fsync_append(th, _csv_line(["run_id", "wall_s", "worker"]))
+            for res in stream:
+                nc = res.pop("netcdf", None)
+                if nc is not None:
+                    _atomic_write(out / "runs" / f"{res['run_id']}.nc", nc)
+                lines = []
+                for p in by_id[res["run_id"]]:
+                    row = {"index": str(p.index), "run_id": p.run_id,
+                           **{k: format_value(v) for k, v in p.values.items()},
+                           **{k: format_value(res.get(k)) for k in
+                              (*study.metrics, "outcome", "trip_delay_s", "error")}}
+                    done[p.index] = row
+                    lines.append(_csv_line([row[c] for c in header]))
+                _fsync_append(fh, "".join(lines))
+                _fsync_append(th, _csv_line([res["run_id"], f"{res['wall_s']:.4f}",
+                                             res["worker"]]))
+                n_run += 1
+                if res["outcome"] == "error":
+                    n_failed += len(by_id[res["run_id"]])
+                if bar is not None:
+                    bar.update(len(by_id[res["run_id"]]))
+                    bar.set_postfix(failed=n_failed, refresh=False)
+                if on_result is not None:
+                    on_result(res, n_run)
+    finally:
+        close = getattr(stream, "close", None)
+        if close is not None:
+            close()
+        if bar is not None:
+            bar.close()
+    _write_sorted(table, header, done)
+    return SweepResult(table, len(points), n_run, n_skipped, n_failed,
+                       time.perf_counter() - t0, backend)
+
+
+def _write_sorted(table: Path, header: list[str], done: dict[int, dict[str, str]]) -> None:
+    lines = [_csv_line(header)]
+    lines += [_csv_line([done[i][c] for c in header]) for i in sorted(done)]
+    _atomic_write(table, "".join(lines).encode())

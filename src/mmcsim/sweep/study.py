@@ -1,0 +1,497 @@
+"""Study files: the axes of a parameter sweep, the base scenario and the metrics to keep.
+
+A study is a Cartesian grid over *axes*. An axis is either a scenario parameter written as a
+dotted key (``"fault.V"``, ``"op.P"``, ``"control.method"``, ``"params.arm_z_dev"``, ...) or
+one of the derived axes of the sequence-phasor sags:
+
+- ``neg_ratio``: ``|U-| / |U+|`` of the grid voltage during the fault;
+- ``neg_angle_deg``: angle of ``U-`` relative to ``U+`` in degrees;
+- ``pos_mag``: ``|U+|`` in pu (its angle is kept);
+- ``frt_current``: the prescribed positive-sequence grid current ``I_s+`` during the fault, in pu
+  of the PLL frame (a number is an active current, ``[re, im]`` a complex one, ``"none"`` the
+  normal P/Q references).
+
+Any derived axis turns the fault into ``FaultSpec(kind="sequence", ...)``: the sequence phasors
+of the base fault (whatever its kind) are taken from the fault library and then modified.
+
+The grid point order is the axis order of the file (first axis slowest). Every grid point is
+resolved into a complete scenario whose plain dictionary (``Scenario.to_dict()``) is hashed into
+the stable *run id*; the id does not depend on the grid position, so a resumed or re-ordered
+study finds its finished runs again. See ``docs/sweeps.md`` for the file format.
+"""
+
+from __future__ import annotations
+
+import cmath
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmcsim.plant.params import TABLE_III
+from mmcsim.studies.metrics import METRIC_COLUMNS
+from mmcsim.studies.scenario import _SECTIONS, Scenario, scenario_from_dict
+
+#: Derived (non-dotted) axes of the sequence-phasor sags.
+DERIVED_AXES = ("neg_ratio", "neg_angle_deg", "pos_mag", "frt_current")
+
+#: Metrics kept when a study does not name any.
+DEFAULT_METRICS = (
+    "status", "tripped", "trip_time_s", "trip_cause", "peak_E_ul_rel", "peak_E_ab_rel",
+    "peak_E_ac_rel", "drift_at_clear_rel", "sustained_drift", "U0_saturated_s",
+    "recovery_time_s",
+)
+
+#: Columns always present in a sweep table, before the axis and metric columns.
+ID_COLUMNS = ("index", "run_id")
+#: Columns always present after the metrics.
+OUTCOME_COLUMNS = ("outcome", "trip_delay_s", "error")
+
+_RANGE_KEYS = {"start", "stop", "num", "step", "endpoint", "scale"}
+_STUDY_KEYS = {"name", "description", "base", "metrics", "save_netcdf", "axes", "paper"}
+_PAPER_KEYS = {"scenario", "method", "model", "timing", "rec_dt"}
+
+
+def _round(x: float) -> float:
+    """Round to 12 significant digits (clean range values, stable hashes); -0.0 -> 0.0."""
+    if not math.isfinite(x):
+        return x
+    return float(f"{x:.12g}") + 0.0
+
+
+def expand_range(key: str, spec: dict) -> list:
+    """Expand a range ``{start, stop, num}`` or ``{start, stop, step}`` into a list.
+
+    Parameters
+    ----------
+    key : str
+        Axis name (for error messages).
+    spec : dict
+        ``start`` and ``stop`` (inclusive), and either ``num`` (with optional ``endpoint``,
+        default true, and ``scale`` = ``"lin"`` or ``"log"``) or ``step`` (integers stay
+        integers).
+
+    Returns
+    -------
+    list
+        The axis values, rounded to 12 significant digits.
+    """
+    bad = sorted(set(spec) - _RANGE_KEYS)
+    if bad:
+        raise ValueError(f"axis {key!r}: unknown range key(s) {bad}: allowed are "
+                         f"{sorted(_RANGE_KEYS)}")
+    if "start" not in spec or "stop" not in spec:
+        raise ValueError(f"axis {key!r}: a range needs 'start' and 'stop'")
+    start, stop = spec["start"], spec["stop"]
+    for name, v in (("start", start), ("stop", stop)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"axis {key!r}: range {name} = {v!r} must be a finite number")
+    if ("num" in spec) == ("step" in spec):
+        raise ValueError(f"axis {key!r}: a range needs exactly one of 'num' or 'step'")
+    if "step" in spec:
+        step = spec["step"]
+        if isinstance(step, bool) or not isinstance(step, (int, float)) or step == 0 or not \
+                math.isfinite(step) or (stop - start) / step < 0:
+            raise ValueError(f"axis {key!r}: step = {step!r} must be finite, non-zero and go "
+                             "from start towards stop")
+        n = int(math.floor((stop - start) / step + 1e-9)) + 1
+        vals = [start + i * step for i in range(n)]
+        if all(isinstance(v, int) for v in (start, stop, step)):
+            return [int(v) for v in vals]
+        return [_round(v) for v in vals]
+    num = spec["num"]
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise ValueError(f"axis {key!r}: num = {num!r} must be an integer >= 1")
+    endpoint = bool(spec.get("endpoint", True))
+    scale = spec.get("scale", "lin")
+    if scale == "lin":
+        vals = np.linspace(start, stop, num, endpoint=endpoint)
+    elif scale == "log":
+        if start <= 0 or stop <= 0:
+            raise ValueError(f"axis {key!r}: a log range needs start, stop > 0")
+        vals = np.geomspace(start, stop, num, endpoint=endpoint)
+    else:
+        raise ValueError(f"axis {key!r}: scale = {scale!r} must be 'lin' or 'log'")
+    return [_round(float(v)) for v in vals]
+
+
+def _flatten_axes(axes: dict) -> dict[str, Any]:
+    """Accept both ``"fault.V" = [...]`` and ``[axes.fault] V = [...]`` (TOML dotted keys)."""
+    out: dict[str, Any] = {}
+    for key, val in axes.items():
+        if key in _SECTIONS and isinstance(val, dict) and not (set(val) <= _RANGE_KEYS):
+            for sub, v in val.items():
+                out[f"{key}.{sub}"] = v
+        else:
+            out[key] = val
+    return out
+
+
+def _check_axis_key(key: str) -> None:
+    if key in DERIVED_AXES:
+        return
+    sec, _, name = key.partition(".")
+    if not name or sec not in _SECTIONS:
+        raise ValueError(f"unknown axis {key!r}: an axis is a dotted scenario key "
+                         f"'<section>.<field>' with section in {sorted(_SECTIONS)}, or one of "
+                         f"{list(DERIVED_AXES)}")
+    fields_ = _SECTIONS[sec].__dataclass_fields__
+    if name not in fields_:
+        raise ValueError(f"unknown axis {key!r}: section [{sec}] has no field {name!r}; allowed "
+                         f"are {sorted(fields_)}")
+
+
+def _complex(key: str, v: Any) -> complex:
+    if isinstance(v, (list, tuple)) and len(v) == 2:
+        return complex(float(v[0]), float(v[1]))
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return complex(float(v))
+    raise ValueError(f"axis {key!r}: value {v!r} must be a number or [re, im]")
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    """One point of a study grid.
+
+    Attributes
+    ----------
+    index : int
+        Position in the grid (axis order, first axis slowest).
+    values : dict
+        Axis name -> value at this point.
+    scenario : dict or None
+        The resolved scenario (``Scenario.to_dict()``), or None if it did not validate.
+    overrides : dict
+        The scenario overrides of this point (always available, used when ``scenario`` is
+        None so the worker reports the validation error).
+    error : str
+        The validation error ("" if the scenario is valid).
+    run_id : str
+        Stable hash of ``scenario`` without its name and description (or of ``overrides``
+        for an invalid point).
+    """
+
+    index: int
+    values: dict
+    scenario: dict | None
+    overrides: dict
+    error: str
+    run_id: str
+
+
+def run_id_of(d: dict) -> str:
+    """Stable run id: 16 hex digits of the SHA-256 of the canonical JSON of ``d``.
+
+    Floats are rounded to 12 significant digits and ``-0.0`` is folded into ``0.0``, so ids do
+    not change with the last-bit noise of a range computation.
+    """
+
+    def canon(x):
+        if isinstance(x, float):
+            return _round(x)
+        if isinstance(x, dict):
+            return {str(k): canon(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [canon(v) for v in x]
+        if isinstance(x, complex):
+            return [_round(x.real), _round(x.imag)]
+        return x
+
+    s = json.dumps(canon(d), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(s.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A parameter sweep: base scenario, axes and metrics.
+
+    Parameters
+    ----------
+    name : str
+        Study name (also the scenario name of every run).
+    axes : dict
+        Axis name -> list of values, in grid order (first axis slowest).
+    base : Scenario
+        The scenario the axis values apply to.
+    metrics : tuple of str
+        Columns of :data:`mmcsim.studies.metrics.METRIC_COLUMNS` to keep.
+    description : str
+        One line.
+    save_netcdf : bool
+        Write every run's dataset to ``runs/<run_id>.nc``.
+    """
+
+    name: str
+    axes: dict
+    base: Scenario = field(default_factory=Scenario)
+    metrics: tuple = DEFAULT_METRICS
+    description: str = ""
+    save_netcdf: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.axes:
+            raise ValueError("a study needs at least one axis")
+        for key, vals in self.axes.items():
+            _check_axis_key(key)
+            if not isinstance(vals, (list, tuple)) or len(vals) == 0:
+                raise ValueError(f"axis {key!r}: values must be a non-empty list, got {vals!r}")
+        bad = [m for m in self.metrics if m not in METRIC_COLUMNS]
+        if bad:
+            raise ValueError(f"unknown metric(s) {bad}: allowed are {list(METRIC_COLUMNS)}")
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Number of values per axis."""
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def size(self) -> int:
+        """Number of grid points."""
+        return int(np.prod(self.shape))
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Columns of the sweep table."""
+        return (*ID_COLUMNS, *self.axes, *self.metrics, *OUTCOME_COLUMNS)
+
+    def overrides(self, values: dict) -> dict:
+        """Scenario overrides (``scenario_from_dict`` format) of one grid point."""
+        base = self.base.to_dict()
+        d: dict[str, Any] = {sec: dict(base[sec]) for sec in _SECTIONS}
+        d["name"] = self.name
+        d["description"] = self.description or base["description"]
+        for key, v in values.items():
+            if key in DERIVED_AXES:
+                continue
+            sec, _, name = key.partition(".")
+            if key == "params.arm_z_dev" and isinstance(v, str):
+                if v == "none":
+                    v = [0.0] * 6
+                elif v in TABLE_III:
+                    v = list(TABLE_III[v])
+                else:
+                    raise ValueError(f"axis {key!r}: value {v!r} must be 'none', one of "
+                                     f"{sorted(TABLE_III)} or 6 numbers")
+            d[sec][name] = v
+        if any(k in DERIVED_AXES for k in values):
+            self._derived(d, values)
+        return d
+
+    @staticmethod
+    def _derived(d: dict, values: dict) -> None:
+        fault = scenario_from_dict({sec: d[sec] for sec in _SECTIONS}).fault
+        sag = fault.sag()
+        up, un, u0 = sag.sequence_pu() if sag is not None else (1 + 0j, 0j, 0j)
+        i_s = fault.i_s_pos if fault.kind == "sequence" else (
+            sag.frt_current_pu() if sag is not None else None)
+        ratio = values.get("neg_ratio", abs(un) / abs(up) if abs(up) > 0 else 0.0)
+        mag = values.get("pos_mag", abs(up))
+        if isinstance(mag, bool) or not isinstance(mag, (int, float)) or not mag > 0:
+            raise ValueError(f"axis 'pos_mag': value {mag!r} must be a number > 0")
+        up = cmath.rect(float(mag), cmath.phase(up) if abs(up) > 0 else 0.0)
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or ratio < 0:
+            raise ValueError(f"axis 'neg_ratio': value {ratio!r} must be a number >= 0")
+        if "neg_angle_deg" in values:
+            ang = values["neg_angle_deg"]
+            if isinstance(ang, bool) or not isinstance(ang, (int, float)):
+                raise ValueError(f"axis 'neg_angle_deg': value {ang!r} must be a number")
+            rel = math.radians(ang)
+        else:
+            rel = cmath.phase(un) - cmath.phase(up) if abs(un) > 0 else 0.0
+        un = cmath.rect(float(ratio) * abs(up), cmath.phase(up) + rel)
+        if "frt_current" in values:
+            v = values["frt_current"]
+            i_s = None if (isinstance(v, str) and v.lower() == "none") else _complex(
+                "frt_current", v)
+
+        def c(z: complex) -> list[float]:
+            tiny = 1e-12 * abs(z)  # fold the rounding residue of phase rotations into 0
+            return [_round(z.real) if abs(z.real) > tiny else 0.0,
+                    _round(z.imag) if abs(z.imag) > tiny else 0.0]
+
+        f = {k: v for k, v in d["fault"].items() if k in ("t_start", "t_clear", "phase")}
+        f.update(kind="sequence", u_pos=c(up), u_neg=c(un), u_zero=c(u0))
+        if i_s is not None:
+            f["i_s_pos"] = c(i_s)
+        d["fault"] = f
+
+    def points(self) -> list[GridPoint]:
+        """All grid points, resolved and hashed, in grid order."""
+        out = []
+        keys = list(self.axes)
+        for i, combo in enumerate(itertools.product(*self.axes.values())):
+            values = dict(zip(keys, combo, strict=True))
+            try:
+                ov = self.overrides(values)
+            except (ValueError, TypeError) as exc:
+                ov = {"name": self.name, "axes": values}
+                out.append(GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
+                                     run_id_of(ov)))
+                continue
+            try:
+                sc = scenario_from_dict(ov, self.base).to_dict()
+            except (ValueError, TypeError) as exc:
+                out.append(GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
+                                     run_id_of(ov)))
+                continue
+            physics = {k: v for k, v in sc.items() if k not in ("name", "description")}
+            out.append(GridPoint(i, values, sc, ov, "", run_id_of(physics)))
+        return out
+
+    def to_dict(self) -> dict:
+        """Plain description (written as ``study.json`` next to the table)."""
+        return {"name": self.name, "description": self.description, "axes": self.axes,
+                "metrics": list(self.metrics), "save_netcdf": self.save_netcdf,
+                "base": self.base.to_dict()}
+
+
+def _base_scenario(paper: dict | None, base: dict | None) -> Scenario:
+    sc = Scenario()
+    if paper is not None:
+        from mmcsim.studies.paper import paper_scenario
+
+        bad = sorted(set(paper) - _PAPER_KEYS)
+        if bad:
+            raise ValueError(f"unknown key(s) {bad} in [study.paper]: allowed are "
+                             f"{sorted(_PAPER_KEYS)}")
+        kw = dict(paper)
+        name = kw.pop("scenario", "rated")
+        kw.setdefault("model", "averaged")
+        sc = paper_scenario(name, **kw)
+    if base:
+        sc = scenario_from_dict(base, sc)
+    return sc
+
+
+def study_from_dict(d: dict) -> Study:
+    """Build a study from the parsed TOML (see ``docs/sweeps.md``).
+
+    Parameters
+    ----------
+    d : dict
+        Top-level tables ``[study]`` (name, description, metrics, save_netcdf, optional
+        ``[study.paper]`` naming a paper scenario as the starting point), ``[base]`` (scenario
+        overrides, sections ``params``/``op``/``control``/``sim``/``fault``) and ``[axes]``.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    ValueError
+        Unknown tables or keys (named), bad ranges, unknown axes or metrics.
+    """
+    allowed = {"study", "base", "axes"}
+    bad = sorted(set(d) - allowed)
+    if bad:
+        raise ValueError(f"unknown table(s) {bad} in study file: allowed are {sorted(allowed)}")
+    st = dict(d.get("study", {}))
+    bad = sorted(set(st) - _STUDY_KEYS)
+    if bad:
+        raise ValueError(f"unknown key(s) {bad} in [study]: allowed are {sorted(_STUDY_KEYS)}")
+    axes_in = d.get("axes", st.get("axes"))
+    if not isinstance(axes_in, dict) or not axes_in:
+        raise ValueError("a study file needs an [axes] table with at least one axis")
+    axes: dict[str, list] = {}
+    for key, val in _flatten_axes(axes_in).items():
+        _check_axis_key(key)
+        if isinstance(val, dict):
+            axes[key] = expand_range(key, val)
+        elif isinstance(val, list):
+            axes[key] = [_round(v) if isinstance(v, float) else v for v in val]
+        else:
+            axes[key] = [val]
+    base = _base_scenario(st.get("paper"), d.get("base", st.get("base")))
+    metrics = tuple(st.get("metrics", DEFAULT_METRICS))
+    return Study(name=str(st.get("name", "sweep")), axes=axes, base=base, metrics=metrics,
+                 description=str(st.get("description", "")),
+                 save_netcdf=bool(st.get("save_netcdf", False)))
+
+
+def load_study(path: str | Path) -> Study:
+    """Read a TOML study file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The study file.
+
+    Returns
+    -------
+    Study
+    """
+    path = Path(path)
+    with path.open("rb") as fh:
+        try:
+            d = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return study_from_dict(d)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+
+
+#: Built-in map studies (``mmcsim map --preset NAME``): resolution -> (grid sizes).
+PRESETS = {
+    "sequence": {"coarse": (7, 12), "fine": (31, 36)},
+    "bollen": {"coarse": (6,), "fine": (21,)},
+}
+
+
+def preset_study(name: str, resolution: str = "coarse",
+                 methods: tuple = (0, 1, 2, 3, 4)) -> Study:
+    """Build a built-in survival-map study (1.5 s arm-averaged runs, fault 0.5 s -> 1.25 s).
+
+    Parameters
+    ----------
+    name : {"sequence", "bollen"}
+        ``"sequence"``: methods x ``neg_ratio`` (0-1.5) x ``neg_angle_deg`` (0-360), with
+        ``|U+| = 0.5`` pu and the paper's internal-singular FRT current ``I_s+ = 0.24 at
+        87.75 deg / Z_eq`` (= 0.94 pu, active), so both the AC-grid and the internal singular
+        sags of types C and D lie in the plane. ``"bollen"``: methods x sag type C-G x V
+        (0-1) x symmetric phase a, b, c with the normal P/Q references.
+    resolution : {"coarse", "fine"}
+        Grid size, see :data:`PRESETS` (``fine`` sequence: 5 x 31 x 36 = 5580 points).
+    methods : tuple of int
+        The reference methods.
+
+    Returns
+    -------
+    Study
+    """
+    from mmcsim.faults import internal_singular
+
+    if name not in PRESETS:
+        raise ValueError(f"parameter 'preset' = {name!r} is not allowed: must be one of "
+                         f"{sorted(PRESETS)}")
+    if resolution not in PRESETS[name]:
+        raise ValueError(f"parameter 'resolution' = {resolution!r} is not allowed: must be one "
+                         f"of {sorted(PRESETS[name])}")
+    sizes = PRESETS[name][resolution]
+    base = {"sim": {"model": "averaged", "t_end": 1.5, "rec_dt": 1e-3},
+            "fault": {"kind": "bollen", "sag_type": "C", "V": 0.0, "t_start": 0.5,
+                      "t_clear": 1.25}}
+    axes: dict[str, Any] = {"control.method": list(methods)}
+    if name == "sequence":
+        i_s = internal_singular("C").i_s_pos
+        axes["neg_ratio"] = {"start": 0.0, "stop": 1.5, "num": sizes[0]}
+        axes["neg_angle_deg"] = {"start": 0.0, "stop": 360.0, "num": sizes[1],
+                                 "endpoint": False}
+        axes["pos_mag"] = [0.5]
+        axes["frt_current"] = [[_round(i_s.real), _round(i_s.imag)]]
+        desc = "survival map over U-/U+, |U+| = 0.5 pu, paper's internal FRT current"
+    else:
+        axes["fault.sag_type"] = list("CDEFG")
+        axes["fault.V"] = {"start": 0.0, "stop": 1.0, "num": sizes[0]}
+        axes["fault.phase"] = ["a", "b", "c"]
+        desc = "survival map over (V, symmetric phase) for Bollen sags C-G"
+    return study_from_dict({"study": {"name": f"map_{name}_{resolution}", "description": desc},
+                            "base": base, "axes": axes})

@@ -1,0 +1,322 @@
+"""Sweeps: study files, identical tables across backends, interrupt/resume, failures, maps."""
+
+from __future__ import annotations
+
+import cmath
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmcsim.studies.scenario import Scenario, scenario_from_dict
+from mmcsim.sweep import (
+    load_results,
+    load_study,
+    read_table,
+    run_sweep,
+    study_from_dict,
+)
+from mmcsim.sweep.study import expand_range
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# 2 methods x 3 retained voltages, 0.4 s averaged runs with a type C sag at 0.1 s
+SMALL = {
+    "study": {"name": "small", "metrics": ["status", "tripped", "trip_time_s", "trip_cause",
+                                           "peak_E_ul_rel", "drift_at_clear_rel",
+                                           "sustained_drift", "U0_saturated_s"]},
+    "base": {"sim": {"model": "averaged", "t_end": 0.4, "rec_dt": 1e-3},
+             "fault": {"kind": "bollen", "sag_type": "C", "t_start": 0.1, "t_clear": 0.3}},
+    "axes": {"control.method": [0, 4], "fault.V": {"start": 0.0, "stop": 0.5, "num": 3}},
+}
+
+
+def small_study():
+    return study_from_dict(SMALL)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted serial sweep: its table text and folder."""
+    out = tmp_path_factory.mktemp("serial")
+    res = run_sweep(small_study(), out, backend="serial", progress=False)
+    assert res.n_run == 6 and res.n_failed == 0
+    return res.path.read_text(), out
+
+
+# ----------------------------------------------------------------------------- study files
+def test_example_study_file_parses():
+    st = load_study(ROOT / "examples" / "sweep_small.toml")
+    assert st.axes == {"control.method": [0, 4], "fault.V": [0.0, 0.25, 0.5]}
+    assert st.size == 6 and st.base.sim.t_end == 0.4 and st.base.fault.kind == "bollen"
+    assert all(not p.error for p in st.points())
+
+
+def test_ranges_and_nested_axes(tmp_path):
+    assert expand_range("x", {"start": 0, "stop": 1, "num": 3}) == [0.0, 0.5, 1.0]
+    assert expand_range("x", {"start": 0, "stop": 360, "num": 4, "endpoint": False}) == [
+        0.0, 90.0, 180.0, 270.0]
+    assert expand_range("m", {"start": 0, "stop": 4, "step": 2}) == [0, 2, 4]
+    assert expand_range("x", {"start": 0.1, "stop": 0.3, "step": 0.1}) == [0.1, 0.2, 0.3]
+    f = tmp_path / "s.toml"
+    f.write_text(textwrap.dedent("""
+        [study]
+        name = "nested"
+        [axes]
+        fault.V = {start = 0.0, stop = 1.0, num = 2}
+        op.P = [0.5, 0.9]
+        "params.arm_z_dev" = ["none", "dev5"]
+    """))
+    st = load_study(f)
+    assert list(st.axes) == ["fault.V", "op.P", "params.arm_z_dev"] and st.size == 8
+    p = st.points()[-1]
+    assert p.scenario["params"]["arm_z_dev"] == [-0.05, -0.01, 0.02, 0.03, 0.015, 0.025]
+    assert p.scenario["op"]["P"] == 0.9
+
+
+@pytest.mark.parametrize("axes, match", [
+    ({"fault.VV": [0.1]}, r"section \[fault\] has no field 'VV'"),
+    ({"plant.P": [0.1]}, "unknown axis 'plant.P'"),
+    ({"fault.V": {"start": 0, "stop": 1}}, "exactly one of 'num' or 'step'"),
+    ({"fault.V": {"start": 0, "stop": 1, "num": 2, "nmu": 3}}, r"unknown range key\(s\) \['nmu'\]"),
+])
+def test_bad_study_named(axes, match):
+    with pytest.raises(ValueError, match=match):
+        study_from_dict({"study": {"name": "bad"}, "axes": axes})
+
+
+def test_unknown_metric_and_table_named():
+    with pytest.raises(ValueError, match=r"unknown metric\(s\) \['peak'\]"):
+        study_from_dict({"study": {"metrics": ["peak"]}, "axes": {"fault.V": [0.0]}})
+    with pytest.raises(ValueError, match=r"unknown table\(s\) \['axis'\]"):
+        study_from_dict({"axis": {"fault.V": [0.0]}})
+
+
+def test_derived_sequence_axes():
+    st = study_from_dict({
+        "study": {"name": "seq"},
+        "base": {"sim": {"t_end": 0.4}, "fault": {"kind": "bollen", "sag_type": "C", "V": 0.2,
+                                                   "t_start": 0.1, "t_clear": 0.3}},
+        "axes": {"neg_ratio": [0.0, 0.5], "neg_angle_deg": [0.0, 120.0],
+                 "frt_current": ["none", 0.94, [0.5, -0.2]]},
+    })
+    pts = st.points()
+    assert len(pts) == 12 and all(not p.error for p in pts)
+    for p in pts:
+        f = p.scenario["fault"]
+        assert f["kind"] == "sequence"
+        up, un = complex(*f["u_pos"]), complex(*f["u_neg"])
+        assert abs(up - 0.6) < 1e-12  # U+ of the base Bollen C sag at V = 0.2
+        assert abs(abs(un) / abs(up) - p.values["neg_ratio"]) < 1e-9
+        if p.values["neg_ratio"] > 0:
+            ang = math.degrees(cmath.phase(un / up)) % 360
+            assert abs(ang - p.values["neg_angle_deg"]) < 1e-6
+        frt = p.values["frt_current"]
+        if frt == "none":
+            assert "i_s_pos" not in f
+        else:
+            want = complex(*frt) if isinstance(frt, list) else complex(frt)
+            assert complex(*f["i_s_pos"]) == want
+    # at |U-| = 0 every angle is the same scenario: the same run id
+    ids = {p.run_id for p in pts if p.values["neg_ratio"] == 0.0}
+    assert len(ids) == 3
+
+
+def test_run_id_stable_and_scenario_roundtrip():
+    a = small_study().points()
+    rev = dict(SMALL, axes={"fault.V": [0.5, 0.25, 0.0], "control.method": [4, 0]},
+               study={"name": "other"})
+    b = study_from_dict(rev).points()
+    assert {p.run_id for p in a} == {p.run_id for p in b}  # order and name do not matter
+    by_vals = {(p.values["control.method"], p.values["fault.V"]): p.run_id for p in a}
+    for p in b:
+        assert by_vals[(p.values["control.method"], p.values["fault.V"])] == p.run_id
+    assert len(set(by_vals.values())) == 6
+    for p in a:  # the worker rebuilds exactly the same scenario from the dict
+        assert scenario_from_dict(p.scenario).to_dict() == p.scenario
+    sc = scenario_from_dict(a[4].scenario)
+    assert isinstance(sc, Scenario) and sc.control.method == 4 and sc.fault.V == 0.25
+
+
+# ----------------------------------------------------------------------------- backends
+def test_serial_table_content(reference):
+    text, out = reference
+    header, rows = read_table(out / "results.csv")
+    assert header[:4] == ["index", "run_id", "control.method", "fault.V"]
+    assert [r["index"] for r in rows] == [str(i) for i in range(6)]
+    df = load_results(out)
+    assert list(df["control.method"]) == [0, 0, 0, 4, 4, 4]
+    assert set(df["outcome"]) <= {"survives", "drifts", "trips"}
+    for _, r in df.iterrows():  # the outcome follows the metrics
+        want = "trips" if r["tripped"] else "drifts" if r["sustained_drift"] else "survives"
+        assert r["outcome"] == want and r["error"] == ""
+        assert (0 < r["trip_delay_s"] < 0.3) if r["tripped"] else math.isnan(r["trip_delay_s"])
+        assert r["status"] == ("tripped" if r["tripped"] else "completed")
+    # Method 0 at the AC-grid singular C sag (V = 0) does not ride through unharmed
+    assert df.iloc[0]["outcome"] in ("trips", "drifts")
+    assert (out / "study.json").exists() and (out / "timing.csv").exists()
+
+
+def test_joblib_two_workers_identical(reference, tmp_path):
+    text, _ = reference
+    res = run_sweep(small_study(), tmp_path, backend="joblib", n_jobs=2, progress=False)
+    assert res.n_run == 6
+    assert res.path.read_text() == text
+    workers = {line.split(",")[2] for line in (tmp_path / "timing.csv").read_text().split()[1:]}
+    assert len(workers) >= 1
+
+
+def test_dask_local_cluster_identical(reference, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    text, _ = reference
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None)
+    try:
+        with distributed.Client(cluster) as client:
+            res = run_sweep(small_study(), tmp_path, client=client, progress=False)
+            assert res.backend == "dask" and res.n_run == 6
+            # the runs really went to the cluster's worker processes
+            pids = {int(line.rsplit(":", 1)[1]) for line in
+                    (tmp_path / "timing.csv").read_text().split()[1:]}
+            assert os.getpid() not in pids
+    finally:
+        cluster.close()
+    assert res.path.read_text() == text
+
+
+# ----------------------------------------------------------------------------- interrupt/resume
+class Interrupt(Exception):
+    pass
+
+
+def test_interrupt_and_resume(reference, tmp_path):
+    text, _ = reference
+
+    def stop_after_two(row, n):
+        if n == 2:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        run_sweep(small_study(), tmp_path, backend="serial", progress=False,
+                  on_result=stop_after_two)
+    header, rows = read_table(tmp_path / "results.csv")
+    assert len(rows) == 2  # both finished runs are on disk
+    # a sweep is not silently overwritten
+    with pytest.raises(ValueError, match="resume"):
+        run_sweep(small_study(), tmp_path, backend="serial", progress=False)
+    # a torn last line (killed mid-write) is dropped on resume
+    with (tmp_path / "results.csv").open("a") as fh:
+        fh.write("5,df94b4491e1038c7,4,0.5,compl")
+    res = run_sweep(small_study(), tmp_path, backend="joblib", n_jobs=2, resume=True,
+                    progress=False)
+    assert (res.n_skipped, res.n_run) == (2, 4)
+    assert res.path.read_text() == text
+    # resuming a finished sweep runs nothing and keeps the table
+    res = run_sweep(small_study(), tmp_path, backend="serial", resume=True, progress=False)
+    assert res.n_run == 0 and res.path.read_text() == text
+
+
+def test_kill_and_resume(reference, tmp_path):
+    """SIGKILL a sweep process after some runs; --resume completes the same table."""
+    text, _ = reference
+    script = textwrap.dedent(f"""
+        import time
+        from mmcsim.sweep import run_sweep, study_from_dict
+        run_sweep(study_from_dict({SMALL!r}), {str(tmp_path)!r}, backend="serial",
+                  progress=False, on_result=lambda row, n: time.sleep(0.5))
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env)
+    table = tmp_path / "results.csv"
+    deadline = time.time() + 60
+    try:
+        while time.time() < deadline:
+            if table.exists() and len(read_table(table)[1]) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    n_before = len(read_table(table)[1])
+    assert 2 <= n_before < 6
+    res = run_sweep(small_study(), tmp_path, backend="serial", resume=True, progress=False)
+    assert res.n_skipped == n_before and res.n_run == 6 - n_before
+    assert res.path.read_text() == text
+
+
+# ----------------------------------------------------------------------------- failures
+def test_failing_runs_recorded_and_sweep_continues(tmp_path, monkeypatch):
+    calls = []
+    orig = Scenario.run
+
+    def run(self, *a, **k):
+        if self.name == "fail":  # not the worker's warm-up run
+            calls.append(self.op.P)
+        if self.op.P == 0.7:
+            raise FloatingPointError("simulated blow-up in the engine")
+        return orig(self, *a, **k)
+
+    monkeypatch.setattr(Scenario, "run", run)
+    st = study_from_dict({
+        "study": {"name": "fail", "metrics": ["status", "tripped"]},
+        "base": SMALL["base"],
+        "axes": {"op.P": [0.5, 2.0, 0.7, 0.9]},
+    })
+    res = run_sweep(st, tmp_path, backend="serial", progress=False)
+    df = load_results(tmp_path)
+    assert res.n_failed == 2 and len(df) == 4
+    assert list(df["outcome"] == "error") == [False, True, True, False]
+    assert "parameter 'P' = 2.0 is not allowed" in df["error"][1]
+    assert df["error"][2] == "FloatingPointError: simulated blow-up in the engine"
+    assert df["error"][0] == "" and df["error"][3] == ""
+    assert calls == [0.5, 0.7, 0.9]  # the sweep went on after both failures
+
+
+# ----------------------------------------------------------------------------- maps and cli
+def test_conditioning_follows_the_singular_sets():
+    from mmcsim.faults import internal_singular
+    from mmcsim.sweep.maps import controller_current, rcond_of, singular_points
+
+    i_s = internal_singular("C").i_s_pos
+    pts = singular_points(0.5, i_s)
+    assert len(pts["ac"]) == 6 and len(pts["internal"]) == 6  # C, D on three phases each
+    up = np.full(3, 0.5 + 0j)
+    is_p = controller_current(np.abs(up), 0.95, 0.31, 1.0, i_s)
+    ac_pt = [0.5 * r * cmath.exp(1j * math.radians(a)) for r, a, _ in pts["ac"][:3]]
+    # Methods 0/1 (built on U_g) are singular at the AC-grid singular sags, Method 4 is not
+    assert np.all(rcond_of(0, up, np.array(ac_pt), is_p, 0.005 + 0.18j, 0.01 + 0.15j) < 1e-10)
+    assert np.all(rcond_of(4, up, np.array(ac_pt), is_p, 0.005 + 0.18j, 0.01 + 0.15j) > 1e-6)
+    # Method 2 (U_diff) is singular at the internal singular sags
+    in_pt = [0.5 * r * cmath.exp(1j * math.radians(a)) for r, a, _ in pts["internal"][:3]]
+    assert np.all(rcond_of(2, up, np.array(in_pt), is_p, 0.005 + 0.18j, 0.01 + 0.15j) < 1e-6)
+
+
+def test_maps_and_cli(reference, tmp_path, capsys):
+    from mmcsim.sweep.cli import main
+
+    _, out = reference
+    assert main(["map", str(out)]) == 0
+    assert (out / "map_V_phase_C.png").stat().st_size > 10_000
+    summary = (out / "map_summary.csv").read_text().splitlines()
+    assert summary[0].startswith("method,runs,survives,drifts,trips")
+    study = tmp_path / "s.toml"
+    study.write_text((ROOT / "examples" / "sweep_small.toml").read_text())
+    dest = tmp_path / "o"
+    assert main(["sweep", str(study), "--out", str(dest), "--backend", "serial",
+                 "--no-progress", "--dry-run"]) == 0
+    assert "6 points" in capsys.readouterr().out and not dest.exists()
+    assert main(["sweep", str(study), "--out", str(dest), "--backend", "serial",
+                 "--no-progress"]) == 0
+    assert "6 run now, 0 already finished, 0 failed" in capsys.readouterr().out
+    assert main(["sweep", str(study), "--out", str(dest), "--no-progress"]) == 2  # no --resume
+    assert "exists" in capsys.readouterr().err
+    assert main(["sweep", str(study), "--out", str(dest), "--backend", "serial",
+                 "--no-progress", "--resume", "--maps"]) == 0
+    assert (dest / "map_V_phase_C.png").exists()
