@@ -320,6 +320,9 @@ def _external_handler(name: str, module: str):
     return handler
 
 
+_UNAVAILABLE: dict[str, str] = {}
+
+
 def _add_external(sub, name: str, module: str, help_: str, example: str, load: bool) -> None:
     kw = dict(help=help_, description=help_[:1].upper() + help_[1:] + ".",
               epilog=f"example:\n  {example}", formatter_class=_Formatter)
@@ -327,10 +330,8 @@ def _add_external(sub, name: str, module: str, help_: str, example: str, load: b
         try:
             mod = importlib.import_module(module)
         except ImportError as exc:
-            sp = sub.add_parser(name, **kw)
-            sp.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-            sp.set_defaults(func=lambda a, e=exc: _fail(
-                f"the '{name}' subcommand is not available: {e}", EXIT_FAILED))
+            sub.add_parser(name, **kw)
+            _UNAVAILABLE[name] = f"the '{name}' subcommand is not available: {exc}"
             return
         sp = sub.add_parser(name, **kw)
         mod.add_arguments(sp)
@@ -493,7 +494,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``mmcsim`` command; returns the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _UNAVAILABLE.clear()
     parser = build_parser(argv)
+    requested = _requested_command(argv)
+    if requested in _UNAVAILABLE and not {"-h", "--help"} & set(argv):
+        return _fail(_UNAVAILABLE[requested], EXIT_FAILED)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)

@@ -1,0 +1,183 @@
+"""The ``mmcsim`` command line through ``mmcsim.cli.main([...])``: exit codes and files."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from mmcsim import cli  # noqa: E402
+from mmcsim.config import load_scenario_file  # noqa: E402
+from mmcsim.results import Result  # noqa: E402
+
+SHORT = ["--set", "sim.t_end=0.3", "--set", "fault.t_start=0.1", "--set", "fault.t_clear=0.2"]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "case"
+    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_run_writes_all_outputs(run_dir, capsys):
+    names = sorted(p.name for p in run_dir.iterdir())
+    assert names == ["config.json", "config.toml", "metrics.csv", "result.nc", "summary.png"]
+    res = Result.load(run_dir / "result.nc")
+    assert res.status == "completed" and res.time[-1] == pytest.approx(0.3, abs=1e-3)
+    sc = load_scenario_file(run_dir / "config.toml").scenario
+    assert sc == res.scenario
+    assert (sc.name, sc.control.method, sc.sim.model, sc.sim.rec_dt) == (
+        "ac_C", 4, "averaged", cli.DEFAULT_REC_DT)
+    m = pd.read_csv(run_dir / "metrics.csv")
+    assert list(m.columns[:3]) == ["scenario", "method", "model"]
+    assert m.loc[0, "status"] == "completed" and 0 < m.loc[0, "peak_E_ul_rel"] < 1
+
+
+def test_run_summary_line_and_default_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    rc = cli.main(["run", *SHORT, "--method", "2", "--quiet", "--no-figure"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert rc == 0 and len(out) == 1
+    assert out[0].startswith("ac_C (Method 2, averaged, 0.3 s simulated): completed")
+    assert out[0].endswith("-> out/ac_C-m2-averaged/")
+    assert (tmp_path / "out" / "ac_C-m2-averaged" / "result.nc").is_file()
+
+
+def test_run_toml_file_and_signals(tmp_path, capsys):
+    f = tmp_path / "case.toml"
+    f.write_text('base = "internal_C"\nmethod = 3\nname = "intC"\n[sim]\nt_end = 0.25\n'
+                 '[fault]\nt_start = 0.1\nt_clear = 0.2\n[output]\nsignals = ["u_g", "E_ul_f"]\n')
+    out = tmp_path / "o"
+    assert cli.main(["run", str(f), "--out", str(out), "-q", "--no-figure"]) == 0
+    res = Result.load(out / "result.nc")
+    assert set(res.signals) == {"u_g", "E_ul_f"}
+    assert res.config["control"]["method"] == 3 and res.config["name"] == "intC"
+    assert load_scenario_file(out / "config.toml").signals == ("u_g", "E_ul_f")
+    # --method on the command line wins over the file
+    assert cli.main(["run", str(f), "--method", "0", "--out", str(out), "-q",
+                     "--no-figure"]) == 0
+    assert Result.load(out / "result.nc").config["control"]["method"] == 0
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["run", "nope"], "neither a built-in scenario"),
+    (["run", "missing.toml"], "no scenario file"),
+    (["run", "ac_C", "--set", "params.N=0"], "'params.N' = 0"),
+    (["run", "ac_C", "--set", "sim.colour=1"], "'colour'"),
+    (["plot", "missing.nc"], "no result file"),
+])
+def test_errors_are_one_line_with_code_2(tmp_path, capsys, args, needle):
+    rc = cli.main([*args, "--out", str(tmp_path / "x")] if args[0] == "run" else args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert err.startswith("mmcsim: error: ") and needle in err and "\n" not in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_toml_file_names_key(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text("[control]\nv_sm_max = -1.0\n")
+    assert cli.main(["run", str(f), "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "'control.v_sm_max' = -1.0" in err
+
+
+def test_tripped_run_exits_zero(tmp_path, capsys):
+    rc = cli.main(["run", "ac_C", *SHORT, "--set", "control.v_sm_max=1.1", "--out",
+                   str(tmp_path), "-q", "--no-figure"])
+    line = capsys.readouterr().out
+    assert rc == 0 and "TRIPPED at" in line and "overvoltage" in line
+    assert Result.load(tmp_path / "result.nc").tripped
+
+
+def test_bound_violation_exits_nonzero(tmp_path, capsys, monkeypatch):
+    from mmcsim.studies.scenario import Scenario
+
+    orig = Scenario.run
+
+    def run(self, progress=None, raise_on_bound=False):
+        ds = orig(self, progress=progress)
+        ds.attrs["status"] = "numerical or physical bound violated"
+        return ds
+
+    monkeypatch.setattr(Scenario, "run", run)
+    rc = cli.main(["run", "ac_C", *SHORT, "--out", str(tmp_path), "-q", "--no-figure"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "bound violated" in err
+    assert (tmp_path / "result.nc").is_file()  # the partial result is still kept
+
+
+def test_list(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("ac_C ", "internal_D_dev10", "  4  U_diff + U_sum", "submodule ", "compare"):
+        assert needle in out
+    assert cli.main(["list", "methods"]) == 0
+    assert len(capsys.readouterr().out.strip().splitlines()) == 6
+
+
+def test_plot(run_dir, tmp_path, capsys):
+    assert cli.main(["plot", str(run_dir / "result.nc"), "--kind", "energies",
+                     "--out", str(tmp_path / "e.png")]) == 0
+    assert (tmp_path / "e.png").read_bytes()[:4] == b"\x89PNG"
+    assert cli.main(["plot", str(run_dir / "result.nc"), str(run_dir / "result.nc"),
+                     "--kind", "compare", "--out", str(tmp_path / "c.svg")]) == 0
+    assert (tmp_path / "c.svg").is_file() and (tmp_path / "c_horizontal.svg").is_file()
+    assert cli.main(["plot", str(run_dir / "result.nc"), "--kind", "pie"]) == 2
+
+
+def test_export_comtrade_and_csv(run_dir, tmp_path, capsys):
+    comtrade = pytest.importorskip("comtrade")
+    stem = tmp_path / "rec"
+    assert cli.main(["export", str(run_dir / "result.nc"), "--format", "comtrade", "--rev",
+                     "1999", "--binary", "--signals", "u_g,i_dc", "--rate", "2000",
+                     "--out", str(stem)]) == 0
+    rec = comtrade.load(str(stem) + ".cfg", str(stem) + ".dat")
+    assert (rec.rev_year, rec.ft, rec.analog_count, rec.total_samples) == (
+        "1999", "BINARY", 4, 600)
+    assert cli.main(["export", str(run_dir / "result.nc"), "--format", "csv", "--signals",
+                     "E_ul_f,U0dc", "--out", str(tmp_path / "s.csv")]) == 0
+    df = pd.read_csv(tmp_path / "s.csv")
+    assert list(df.columns) == ["time [s]", "E_ul_f_a [J]", "E_ul_f_b [J]", "E_ul_f_c [J]",
+                                "U0dc [V]"]
+    assert cli.main(["export", str(run_dir / "result.nc"), str(run_dir / "result.nc"),
+                     "--format", "csv", "--metrics", "--out", str(tmp_path / "m.csv")]) == 0
+    assert len(pd.read_csv(tmp_path / "m.csv")) == 2
+    assert cli.main(["export", str(run_dir / "result.nc"), "--rev", "1999", "--binary32",
+                     "--out", str(tmp_path / "z")]) == 2
+
+
+@pytest.mark.parametrize("sub", ["run", "list", "plot", "export", "compare", "reproduce"])
+def test_help_shows_an_example(sub, capsys):
+    assert cli.main([sub, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "example" in out and f"mmcsim {sub}" in out
+
+
+def test_top_level_help_and_version(capsys):
+    assert cli.main([]) == 0
+    assert "run" in capsys.readouterr().out
+    assert cli.main(["--version"]) == 0
+    assert cli.main(["frobnicate"]) == 2
+
+
+def test_missing_external_module_does_not_break_the_rest(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "EXTERNAL_COMMANDS", [
+        *cli.EXTERNAL_COMMANDS, ("ghost", "mmcsim.no_such_module", "a ghost", "mmcsim ghost")])
+    assert cli.main(["list", "models"]) == 0
+    capsys.readouterr()
+    assert cli.main(["ghost", "--anything"]) == 1
+    assert "'ghost' subcommand is not available" in capsys.readouterr().err
+
+
+def test_python_dash_m():
+    r = subprocess.run([sys.executable, "-m", "mmcsim", "list", "models"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and "averaged" in r.stdout
