@@ -101,7 +101,7 @@ def _style_axes(ax) -> None:
         ax.spines[side].set_visible(False)
 
 
-def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault"):
+def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault", mark_trip: bool = True):
     """Shade the fault window of a result on ``ax``; mark a trip with a vertical line.
 
     Returns
@@ -115,7 +115,7 @@ def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault"):
     if win is not None:
         patch = ax.axvspan(win[0], win[1], color=FAULT_COLOR, alpha=0.28, lw=0, zorder=0,
                            label=label)
-    if int(ds.attrs.get("tripped", 0)):
+    if mark_trip and int(ds.attrs.get("tripped", 0)):
         t = float(ds.attrs.get("stop_time_s", np.nan))
         ax.axvline(t, color=TRIP_COLOR, ls=":", lw=1.2, zorder=3,
                    label=f"trip: {ds.attrs.get('trip_cause', '')}")
@@ -123,8 +123,8 @@ def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault"):
 
 
 def _finish(fig, ax, ds, lines, title, ylabel, tlim, legend=True, ncol=3,
-            inside=False) -> PlotHandles:
-    patch = shade_fault(ax, ds)
+            inside=False, mark_trip=True) -> PlotHandles:
+    patch = shade_fault(ax, ds, mark_trip=mark_trip)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
     if title:
@@ -456,8 +456,12 @@ def plot_method_comparison(
              "udiff0": r"$U_{diff}^{0DC}$ by method"}[quantity]
     if any(int(_ds(r).attrs.get("tripped", 0)) for r in results.values()):
         (tr,) = ax.plot([], [], "x", color="#444444", ms=7, mew=2, label="trip")
-    # _finish marks a trip of the first run with a line; crosses mark every run's trip
-    return _finish(fig, ax, first, lines, title, ylabel, tlim, ncol=1, inside=True)
+    h = _finish(fig, ax, first, lines, title, ylabel, tlim, ncol=1, inside=True,
+                mark_trip=False)
+    if tlim is None:
+        t_hi = max(float(_ds(r)["time"].values[-1]) for r in results.values())
+        ax.set_xlim(float(first["time"].values[0]), t_hi)
+    return h
 
 
 def _zoom(ds: xr.Dataset, before: float = 0.04, after: float = 0.1):

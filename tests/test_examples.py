@@ -1,0 +1,30 @@
+"""The runnable examples under examples/ run in their short form (--short)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = {
+    "rated_point.py": ["rated_point.png", "rated_point.nc"],
+    "singular_sag.py": ["singular_sag.png", "singular_sag_metrics.csv"],
+    "export_comtrade.py": ["internal_D_2013_bin.cfg", "internal_D_2013_bin.dat",
+                           "internal_D_1999_ascii.cfg", "internal_D_energies.csv"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXAMPLES))
+def test_example_runs_short(name, tmp_path):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / name), "--short", "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=300, env=env,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for f in EXAMPLES[name]:
+        assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 0, f
+    assert "wrote" in r.stdout
