@@ -60,7 +60,7 @@ from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import SteadyState
 from mmcsim.refcalc.udiff0 import KI_PAPER, KP_PAPER, udiff0_bound, udiff0_estimate
 from mmcsim.refcalc.udiff0 import pi_step as u0_pi_step
-from mmcsim.refcalc.vertical import ac_additive_reference, undelivered_power
+from mmcsim.refcalc.vertical import _reference_core, undelivered_power
 
 _SQ2 = math.sqrt(2.0)
 _INV_SQ3 = 1.0 / math.sqrt(3.0)
@@ -103,6 +103,8 @@ STATE, STATE_SIZE = _layout([
     ("nf_Eul0", _NOTCH_SSIZE), ("nf_Eul1", _NOTCH_SSIZE), ("nf_Eul2", _NOTCH_SSIZE),
     ("pi_Et", 1), ("pi_Eab", 1), ("pi_Eac", 1), ("pi_Eul", 3), ("pi_u0", 1),
     ("u0", 1), ("om_timer", 1), ("udiff", 3), ("lim_prev", 1),
+    # scratch space of the step function (no allocation in the hot loop)
+    ("scratch", 100),
 ])
 
 PAR, PAR_SIZE = _layout([
@@ -133,6 +135,7 @@ STATE_U0 = STATE["u0"][0]
 STATE_OM_TIMER = STATE["om_timer"][0]
 STATE_UDIFF = STATE["udiff"][0]
 STATE_LIM_PREV = STATE["lim_prev"][0]
+STATE_SCR = STATE["scratch"][0]
 PAR_SEQ = PAR["seq"][0]
 PAR_PLL = PAR["pll"][0]
 PAR_CC = PAR["cc"][0]
@@ -468,7 +471,8 @@ def controller_step(cs, cp, meas, t, out):
     U_dc = cp[s0 + K_UDC]
     Z_arm = complex(cp[s0 + K_ZARM_RE], cp[s0 + K_ZARM_IM])
     N = cp[s0 + K_N]
-    tmp = np.zeros(6)
+    w0 = STATE_SCR
+    tmp = cs[w0:w0 + 6]
 
     # ---- 1. sequences and PLL (phasors referred to the PLL angle of this sample)
     o_pll = STATE_PLL
@@ -514,7 +518,7 @@ def controller_step(cs, cp, meas, t, out):
                     iab_ref.imag - i_be)
     u0g = (ua + ub + uc) / 3.0
     ff0 = cp[s0 + K_FF_ZERO]
-    ud = np.zeros(3)
+    ud = cs[w0 + 6:w0 + 9]
     ud[0] = ua - (1.0 - ff0) * u0g + v_al
     ud[1] = ub - (1.0 - ff0) * u0g - 0.5 * v_al + _S120 * v_be
     ud[2] = uc - (1.0 - ff0) * u0g - 0.5 * v_al - _S120 * v_be
@@ -535,7 +539,7 @@ def controller_step(cs, cp, meas, t, out):
     Et_f = sos_step(cs[STATE_NF_ET:STATE_NF_ET + ns], pn, Et)
     Eab_f = sos_step(cs[STATE_NF_EAB:STATE_NF_EAB + ns], pn, leg0 - leg1)
     Eac_f = sos_step(cs[STATE_NF_EAC:STATE_NF_EAC + ns], pn, leg0 - leg2)
-    Eul_f = np.zeros(3)
+    Eul_f = cs[w0 + 9:w0 + 12]
     for k in range(3):
         o = STATE_NF_EUL0 + k * ns
         Eul_f[k] = sos_step(cs[o:o + ns], pn, E[k] - E[3 + k])
@@ -545,7 +549,8 @@ def controller_step(cs, cp, meas, t, out):
                    -Eab_f)
     P_ac = pi_step(cs[STATE_PI_EAC:STATE_PI_EAC + 1], cp[PAR_PI_EH:PAR_PI_EH + PI_PAR_SIZE],
                    -Eac_f)
-    P_ul = np.zeros(3)
+    P_ul = cs[w0 + 12:w0 + 15]
+    P_ul[:] = 0.0
     if cp[s0 + K_VERT_ON] > 0.5:
         frozen = cs[STATE_LIM_PREV] > 0.5
         for k in range(3):
@@ -559,7 +564,7 @@ def controller_step(cs, cp, meas, t, out):
                                   -Eul_f[k])
 
     # ---- 5. DC additive current references
-    P_ph = np.zeros(3)
+    P_ph = cs[w0 + 15:w0 + 18]
     # average power leaving each leg through its AC terminal, <u_diff^k i_s^k> =
     # Re(U_diff^k conj(I_s^k)), from the extracted sequence phasors: a notch filter on the
     # instantaneous product would settle in ~15 ms, during which a sag's power step lands in
@@ -577,7 +582,7 @@ def controller_step(cs, cp, meas, t, out):
     dP0 = (P_ab + P_ac) / 3.0
     dP1 = (-2.0 * P_ab + P_ac) / 3.0
     dP2 = (P_ab - 2.0 * P_ac) / 3.0
-    I_dc = np.zeros(3)
+    I_dc = cs[w0 + 18:w0 + 21]
     I_dc[0] = (P_ph[0] + P_t / 3.0 + dP0) / U_dc
     I_dc[1] = (P_ph[1] + P_t / 3.0 + dP1) / U_dc
     I_dc[2] = (P_ph[2] + P_t / 3.0 + dP2) / U_dc
@@ -588,9 +593,14 @@ def controller_step(cs, cp, meas, t, out):
     vmean_sum = (meas[13] + meas[14] + meas[15] + meas[16] + meas[17] + meas[18]) / 6.0
     U0max = udiff0_bound(U_dc, Ud_p, Ud_n, cp[s0 + K_U0_MARGIN], vmean_sum)
     u0 = cs[STATE_U0]
-    res = np.zeros(8)
-    ac_additive_reference(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0,
-                          cp[s0 + K_IMAX], res)
+    res = cs[w0 + 21:w0 + 29]
+    # the library kernel's body with scratch from the state vector (no allocation per call)
+    _reference_core(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0,
+                    cp[s0 + K_IMAX], res,
+                    cs[w0 + 35:w0 + 47].reshape((3, 4)), cs[w0 + 47:w0 + 63].reshape((4, 4)),
+                    cs[w0 + 63:w0 + 75].reshape((3, 4)), cs[w0 + 75:w0 + 79],
+                    cs[w0 + 79:w0 + 83], cs[w0 + 83:w0 + 87], cs[w0 + 87:w0 + 91],
+                    cs[w0 + 91:w0 + 95], tmp[0:4], cs[w0 + 95:w0 + 99])
     if method == 0:
         u0 = 0.0
     else:
@@ -608,8 +618,8 @@ def controller_step(cs, cp, meas, t, out):
     Isum_n = complex(res[2], res[3])
 
     # ---- 8. additive current control
-    isum_ref = np.zeros(3)
-    usum = np.zeros(3)
+    isum_ref = cs[w0 + 29:w0 + 32]
+    usum = cs[w0 + 32:w0 + 35]
     Ra = cp[s0 + K_RA]
     for k in range(3):
         if k == 0:
