@@ -1,4 +1,4 @@
-"""Studies: regression against stored runs, robustness over random sags, the paper's robust claims."""
+"""Studies: stored regression runs, random sags, the paper's robust claims."""
 
 from __future__ import annotations
 

@@ -37,7 +37,7 @@ parameters (:mod:`mmcsim.control.design`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -50,11 +50,17 @@ from mmcsim.control.design import (
 )
 from mmcsim.control.filters import notch_cascade_params, sos_preset_dc, sos_state_size, sos_step
 from mmcsim.control.pi import PI_PAR_SIZE, pi_params, pi_preset, pi_step
-from mmcsim.control.pll import PLL_OMEGA, PLL_PAR_SIZE, PLL_STATE_SIZE, PLL_THETA
-from mmcsim.control.pll import pll_params, pll_preset, pll_step
+from mmcsim.control.pll import (
+    PLL_OMEGA,
+    PLL_PAR_SIZE,
+    PLL_STATE_SIZE,
+    PLL_THETA,
+    pll_params,
+    pll_preset,
+    pll_step,
+)
 from mmcsim.control.resonant import pir_params, pir_preset, pir_step, res_params
-from mmcsim.control.sequence import SEQ_PAR_SIZE, SEQ_STATE_SIZE, seq_params, seq_preset
-from mmcsim.control.sequence import seq_update
+from mmcsim.control.sequence import SEQ_PAR_SIZE, SEQ_STATE_SIZE, seq_params, seq_preset, seq_update
 from mmcsim.faults.schedule import frt_current_at
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import SteadyState

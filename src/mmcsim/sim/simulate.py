@@ -15,8 +15,8 @@ from mmcsim.faults.schedule import GridSchedule
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.sim.engine import SimConfig, initial_plant_state, run_engine
-from mmcsim.sim.results import to_dataset
 from mmcsim.sim.kernel import CTRL_PAPER
+from mmcsim.sim.results import to_dataset
 
 
 def simulate(

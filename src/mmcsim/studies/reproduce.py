@@ -29,7 +29,7 @@ import numpy as np
 from mmcsim import __version__
 from mmcsim.studies.metrics import METRIC_COLUMNS, run_metrics
 from mmcsim.studies.outcomes import agreement
-from mmcsim.studies.paper import SAG_LETTERS, TIMINGS, paper_scenario
+from mmcsim.studies.paper import TIMINGS, paper_scenario
 
 #: Scenarios whose runs are recorded finely (waveform and spectrum figures).
 FINE = {("internal_C", 4), ("internal_D_dev5", 4), ("internal_D_dev10", 4), ("ac_C", 4)}
