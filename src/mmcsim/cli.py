@@ -55,14 +55,21 @@ def _progress_bar(t_end: float, quiet: bool):
     """Make a tqdm bar over simulated time, shown after 2 s of wall time on a terminal."""
     if quiet or not (sys.stdout.isatty() and sys.stderr.isatty()):
         return None, None
+    import shutil
+
     from tqdm import tqdm
 
     bar = tqdm(total=t_end, unit="s sim", delay=2.0, leave=False, file=sys.stderr,
+               ncols=min(100, shutil.get_terminal_size().columns),
+               nrows=max(2, shutil.get_terminal_size().lines),
                bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
+
+    t_start = time.perf_counter()
 
     def cb(t_done: float, total: float) -> None:
         bar.n = min(float(t_done), float(total))
-        bar.refresh()
+        if time.perf_counter() - t_start >= 2.0:  # short runs stay silent
+            bar.refresh()
 
     return bar, cb
 
