@@ -89,7 +89,7 @@ def pi_preset(state, par, y0, e0=0.0):
     state[0] = y0 - par[PI_KP] * e0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pi_step_lim(state, par, e, y_min, y_max):
     """Advance the PI one sample with limits given at run time (e.g. a varying current limit).
 
@@ -130,7 +130,7 @@ def pi_step_lim(state, par, e, y_min, y_max):
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pi_step(state, par, e):
     """Advance the PI one sample with the limits stored in ``par``.
 

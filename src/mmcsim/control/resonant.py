@@ -107,7 +107,7 @@ def res_freqz(par: np.ndarray, f: np.ndarray | float) -> np.ndarray:
     return (c_u * T * (z - 1.0) + c_v * T * T * z) / (z + 1.0 / z - 2.0 + T * T * W)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def res_step(state, par, e):
     """Advance a resonant term by one sample.
 
@@ -209,7 +209,7 @@ def pir_state(par: np.ndarray) -> np.ndarray:
     return np.zeros(pir_state_size(par))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pir_step(state, par, e):
     """Advance a PI+R regulator by one sample.
 
