@@ -176,6 +176,7 @@ def run_loop(
     k3u = np.zeros(6)
     k4u = np.zeros(6)
     q6 = np.zeros(6)
+    Esm = 1.0 / Csm  # elastances 1/C_i, once per call instead of a division per submodule
     stmp = np.zeros(N, dtype=np.int64)
     sruns = np.zeros(N + 2, dtype=np.int64)
     n_rec = rec.shape[0]
@@ -237,16 +238,11 @@ def run_loop(
                 chg[j] = i6[j] >= 0.0
                 s = 0.0
                 el = 0.0
-                if chg[j]:
-                    for a in range(n):
-                        idx = order[j, a]
-                        s += vsm[j, idx]
-                        el += 1.0 / Csm[j, idx]
-                else:
-                    for a in range(N - n, N):
-                        idx = order[j, a]
-                        s += vsm[j, idx]
-                        el += 1.0 / Csm[j, idx]
+                lo = 0 if chg[j] else N - n
+                for a in range(lo, lo + n):
+                    idx = order[j, a]
+                    s += vsm[j, idx]
+                    el += Esm[j, idx]
                 u6[j] = s
                 S6[j] = el
         # ---------------- record (state at the start of the step)
@@ -307,9 +303,10 @@ def run_loop(
                 n = nins[j]
                 dv = 0.0
                 lo = 0 if chg[j] else N - n
+                qj = q6[j]
                 for a in range(lo, lo + n):
                     idx = order[j, a]
-                    inc = q6[j] / Csm[j, idx]
+                    inc = qj * Esm[j, idx]
                     vsm[j, idx] += inc
                     dv += inc
                 vsum6[j] += dv  # re-summed exactly at every sort to avoid round-off drift
