@@ -1,7 +1,7 @@
 import math
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mmcsim.refcalc import (
@@ -16,6 +16,7 @@ from mmcsim.refcalc import (
 cplx = st.complex_numbers(max_magnitude=1e3, allow_nan=False, allow_infinity=False)
 
 
+@settings(deadline=None)  # the first example compiles the numba kernels
 @given(cplx, cplx, cplx)
 def test_seq_roundtrip(xp, xn, x0):
     xa, xb, xc = seq_to_abc(xp, xn, x0)
@@ -50,6 +51,7 @@ def test_balanced_positive_sequence():
     assert abs(xp - 1) < 1e-12 and abs(xn) < 1e-12 and abs(x0) < 1e-12
 
 
+@settings(deadline=None)
 @given(cplx, cplx)
 def test_rms_convention_and_power_average(X, Y):
     omega = 2 * math.pi * 50
