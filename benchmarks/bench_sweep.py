@@ -5,7 +5,7 @@ backend on all local cores: every run is an arm-averaged simulation of 1.5 simul
 (fault at 0.5 s, cleared at 1.25 s, controller of the paper, protection on; a run that trips
 stops early). Reports wall time, runs per minute, warm-up and per-run wall-time statistics
 (``timing.csv``), outcome counts per method, writes ``benchmarks/results/sweep.json`` and
-copies the map figures into ``docs/figures/``.
+copies the map figures into ``docs/figures/`` (sequence map; (V, phase) maps of types C, D).
 
 Usage::
 
@@ -81,7 +81,8 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
     t_fig = time.perf_counter() - t_fig
     copied = []
     for f in figs:
-        if f.suffix == ".png":
+        # docs keep the sequence map and the (V, phase) maps of types C and D
+        if f.suffix == ".png" and not any(f"_{t}." in f.name for t in "EFG"):
             dst = ROOT / "docs" / "figures" / f"sweep_{study.name}_{f.name}"
             shutil.copyfile(f, dst)
             copied.append(str(dst.relative_to(ROOT)))

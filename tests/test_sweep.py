@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import cmath
+import importlib.util
 import math
 import os
 import signal
@@ -165,6 +166,7 @@ def test_serial_table_content(reference):
 
 
 def test_joblib_two_workers_identical(reference, tmp_path):
+    pytest.importorskip("joblib")
     text, _ = reference
     res = run_sweep(small_study(), tmp_path, backend="joblib", n_jobs=2, progress=False)
     assert res.n_run == 6
@@ -211,10 +213,14 @@ def test_interrupt_and_resume(reference, tmp_path):
     # a sweep is not silently overwritten
     with pytest.raises(ValueError, match="resume"):
         run_sweep(small_study(), tmp_path, backend="serial", progress=False)
-    # a torn last line (killed mid-write) is dropped on resume
+    # a torn last line (killed mid-write: all commas there, a number cut, no newline) is
+    # dropped on resume, not taken for a finished run
+    fields = text.splitlines()[-1].split(",")
+    fields[8] = fields[8][:5]
     with (tmp_path / "results.csv").open("a") as fh:
-        fh.write("5,df94b4491e1038c7,4,0.5,compl")
-    res = run_sweep(small_study(), tmp_path, backend="joblib", n_jobs=2, resume=True,
+        fh.write(",".join(fields))
+    backend = "joblib" if importlib.util.find_spec("joblib") else "serial"
+    res = run_sweep(small_study(), tmp_path, backend=backend, n_jobs=2, resume=True,
                     progress=False)
     assert (res.n_skipped, res.n_run) == (2, 4)
     assert res.path.read_text() == text

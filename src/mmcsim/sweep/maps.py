@@ -37,6 +37,9 @@ OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
 _OUT_COLORS = {"survives": "#4daf4a", "drifts": "#ffbf00", "blow-up": "#984ea3",
                "error": "#bdbdbd"}
 RCOND_FLOOR = 1e-8
+#: Lower end of the conditioning colour scale (log10): the distance to a singular set enters
+#: sigma_min linearly, so a few 1e-3 already means "on the singular set" at map resolution.
+RCOND_VMIN = -3.0
 MAX_FIGURES = 24
 
 
@@ -329,7 +332,7 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
         code, delay = _fill_grid(sel, "neg_angle_deg", "neg_ratio", angles, ratios)
         mesh = _draw_outcomes(axm, TH, R, code, delay, dur)
         rc = np.maximum(rcond_of(int(m), Ug_p, Ug_n, Is, z_s, z_arm), RCOND_FLOOR)
-        cmesh = axc.pcolormesh(AF, RF, np.log10(rc), cmap="viridis", vmin=-6, vmax=0,
+        cmesh = axc.pcolormesh(AF, RF, np.log10(rc), cmap="viridis", vmin=RCOND_VMIN, vmax=0,
                                shading="nearest")
         trip = (code == 2).astype(float)
         if trip.any() and not trip.all() and len(ratios) > 1 and len(angles) > 1:
@@ -375,7 +378,8 @@ def _finish(figs, mesh, cmesh, info, title, clear: float) -> None:
     cb.set_label("trip time after fault inception (s); | = clearance", fontsize=9)
     cb.ax.axvline(clear, color="black", lw=1.5)
     cb2 = bottom.colorbar(cmesh, cax=cax2, orientation="horizontal", extend="min")
-    cb2.set_label(f"log10(sigma_min / sigma_max), floor {RCOND_FLOOR:g}", fontsize=9)
+    cb2.set_label("log10(sigma_min / sigma_max) of the method's matrix (dark: near-singular)",
+                  fontsize=9)
     slots[1].legend(handles=_legend_handles(), loc="center", ncol=2, fontsize=8,
                     frameon=False)
     top.suptitle(f"{info['name']}: {title}", fontsize=10)
@@ -439,7 +443,7 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
             code, delay = _fill_grid(sel.assign(_ph=phases[0]), "fault.V", "_ph", Vs, phases)
         mesh = _draw_outcomes(axm, X, Y, code, delay, dur)
         rc = np.maximum(rcond_of(int(m), up, un, Is, z_s, z_arm), RCOND_FLOOR)
-        cmesh = axc.pcolormesh(_edges(vf), y_e, np.log10(rc), cmap="viridis", vmin=-6,
+        cmesh = axc.pcolormesh(_edges(vf), y_e, np.log10(rc), cmap="viridis", vmin=RCOND_VMIN,
                                vmax=0, shading="flat")
         trip = (code == 2).astype(float)
         if trip.any() and not trip.all() and len(Vs) > 1:

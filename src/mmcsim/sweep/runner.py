@@ -15,12 +15,14 @@ engine's status (``outcome = "blow-up"``). Neither stops the sweep.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 import json
 import math
 import os
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,6 +126,15 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     return row
 
 
+def _lost_run(task: tuple, exc: BaseException) -> dict:
+    """Row of a run whose worker died (the task itself never returned)."""
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    row: dict[str, Any] = {"run_id": task[0], **{k: "" for k in task[4]}}
+    row.update(outcome="error", trip_delay_s=math.nan, error=f"{type(exc).__name__}: {msg}",
+               wall_s=math.nan, worker="")
+    return row
+
+
 def _task(p: GridPoint, study: Study) -> tuple:
     return (p.run_id, p.scenario, p.overrides, p.error, tuple(study.metrics),
             bool(study.save_netcdf))
@@ -162,8 +173,12 @@ def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,
         client.run(warm_up)
         futures = [client.submit(run_point, *t, key=f"mmcsim-run-{t[0]}-{token}-{i}",
                                  pure=False) for i, t in enumerate(tasks)]
+        task_of = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for fut in as_completed(futures):
-            res = fut.result()
+            try:
+                res = fut.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                res = _lost_run(task_of[fut.key], exc)
             fut.release()
             yield res
     finally:
@@ -353,6 +368,10 @@ def run_sweep(
     if backend not in BACKENDS:
         raise ValueError(f"parameter 'backend' = {backend!r} is not allowed: must be one of "
                          f"{list(BACKENDS)}")
+    if backend == "joblib" and importlib.util.find_spec("joblib") is None:
+        warnings.warn("joblib is not installed (pip install 'mmcsim[sweep]'): running the "
+                      "sweep serially", RuntimeWarning, stacklevel=2)
+        backend = "serial"
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = out / TABLE_NAME
