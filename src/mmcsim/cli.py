@@ -36,6 +36,12 @@ EXTERNAL_COMMANDS: list[tuple[str, str, str, str]] = [
     ("reproduce", "mmcsim.studies.reproduce",
      "run the paper's case studies (Methods 0-4) and write the comparison report",
      "mmcsim reproduce --model averaged --scenarios ac_C,internal_C --out reproduce_out"),
+    ("sweep", "mmcsim.sweep.cmd_sweep",
+     "run a parameter sweep from a study file (local cores or a Dask cluster)",
+     "mmcsim sweep examples/sweep_small.toml --out sweep_out"),
+    ("map", "mmcsim.sweep.cmd_map",
+     "fault-survival maps per method, with the reference calculation's conditioning",
+     "mmcsim map --preset sequence --out map_out"),
 ]
 
 
