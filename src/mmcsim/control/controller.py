@@ -108,13 +108,13 @@ STATE, STATE_SIZE = _layout([
     ("nf_Et", _NOTCH_SSIZE), ("nf_Eab", _NOTCH_SSIZE), ("nf_Eac", _NOTCH_SSIZE),
     ("nf_Eul0", _NOTCH_SSIZE), ("nf_Eul1", _NOTCH_SSIZE), ("nf_Eul2", _NOTCH_SSIZE),
     ("pi_Et", 1), ("pi_Eab", 1), ("pi_Eac", 1), ("pi_Eul", 3), ("pi_u0", 1),
-    ("u0", 1), ("om_timer", 1), ("udiff", 3), ("lim_prev", 1),
+    ("u0", 1), ("om_timer", 1), ("udiff", 3), ("lim_prev", 1), ("outer", 2),
     # scratch space of the step function (no allocation in the hot loop)
     ("scratch", 100),
 ])
 
 PAR, PAR_SIZE = _layout([
-    ("scal", 32),
+    ("scal", 40),
     ("seq", SEQ_PAR_SIZE), ("pll", PLL_PAR_SIZE), ("cc", _PIR1_PSIZE), ("ac", _PIR2_PSIZE),
     ("notch", _NOTCH_PSIZE), ("pi_Et", PI_PAR_SIZE), ("pi_Eh", PI_PAR_SIZE),
     ("pi_Eul", PI_PAR_SIZE),
@@ -142,6 +142,7 @@ STATE_OM_TIMER = STATE["om_timer"][0]
 STATE_UDIFF = STATE["udiff"][0]
 STATE_LIM_PREV = STATE["lim_prev"][0]
 STATE_SCR = STATE["scratch"][0]
+STATE_OUTER = STATE["outer"][0]  # [sample counter of the outer rate, last U0 bound]
 PAR_SEQ = PAR["seq"][0]
 PAR_PLL = PAR["pll"][0]
 PAR_CC = PAR["cc"][0]
@@ -155,7 +156,7 @@ PAR_PI_EUL = PAR["pi_Eul"][0]
 (K_TS, K_METHOD, K_PREF, K_QREF, K_ILIM, K_IMAX, K_UDC, K_ZARM_RE, K_ZARM_IM, K_LEQ,
  K_ET_REF, K_U0_KP, K_U0_KI, K_U0_MARGIN, K_IDC_MIN, K_VSM_MAX, K_VARM_MIN, K_IARM_MAX,
  K_OM_MARGIN, K_OM_TIME, K_N, K_DELAY, K_FF_ZERO, K_VERT_ON, K_U0_MODE, K_RA, K_UBASE,
- K_IBASE, K_PROT_ON, K_NFRT, K_OMEGA0, K_UMIN) = range(32)
+ K_IBASE, K_PROT_ON, K_NFRT, K_OMEGA0, K_UMIN, K_REFCALC_EVERY) = range(33)
 
 _P_SCAL = PAR["scal"][0]
 
@@ -240,6 +241,13 @@ class ControlConfig:
     om_time : float
         Over-modulation trip time in s (leaky counter: counts up while over-modulated, down at
         half rate otherwise).
+    refcalc_every : int
+        The AC additive current phasor references and U_diff^0DC are recomputed every
+        ``refcalc_every`` samples (default 1, every sample); between updates the phasors are
+        held and the instantaneous references i_sum* are still rebuilt every sample from them
+        and the present PLL angle. 4 (400 us) makes the arm-averaged closed loop about 20 %
+        faster (``docs/benchmarks.md``) but moves trip times in the knife-edge fault cases
+        (``docs/reproduction.md``), so it is not the default.
     """
 
     method: int = 4
@@ -264,6 +272,7 @@ class ControlConfig:
     i_arm_max: float = 2.0
     om_margin: float = 0.02
     om_time: float = 0.02
+    refcalc_every: int = 1
 
     def __post_init__(self) -> None:
         _check(self.method in METHODS, "method", self.method, "0, 1, 2, 3 or 4")
@@ -283,6 +292,8 @@ class ControlConfig:
                f"< {0.2 / self.T_s:.0f} Hz (0.2/T_s) for the sampling delay")
         _check(self.v_sm_max > 1.0, "v_sm_max", self.v_sm_max, "> 1 pu")
         _check(self.v_arm_min < 1.0, "v_arm_min", self.v_arm_min, "< 1 pu")
+        _check(isinstance(self.refcalc_every, int) and 1 <= self.refcalc_every <= 50,
+               "refcalc_every", self.refcalc_every, "an integer in 1..50")
 
 
 def controller_params(
@@ -320,7 +331,7 @@ def controller_params(
     _check(frt_table.ndim == 2 and frt_table.shape[1] == 3, "frt_table", frt_table.shape,
            "an (n, 3) array [t_from, Re I_s+, Im I_s+]")
     p = np.zeros(PAR_SIZE + frt_table.size)
-    s = p[_P_SCAL:_P_SCAL + 32]
+    s = p[_P_SCAL:_P_SCAL + 40]
     s[K_TS] = T
     s[K_METHOD] = cc.method
     s[K_PREF] = op.P * params.S_n
@@ -354,6 +365,7 @@ def controller_params(
     s[K_NFRT] = frt_table.shape[0]
     s[K_OMEGA0] = w
     s[K_UMIN] = 0.1 * params.U_base
+    s[K_REFCALC_EVERY] = cc.refcalc_every
 
     def put(name, arr):
         o, n = PAR[name]
@@ -593,33 +605,41 @@ def controller_step(cs, cp, meas, t, out):
     I_dc[1] = (P_ph[1] + P_t / 3.0 + dP1) / U_dc
     I_dc[2] = (P_ph[2] + P_t / 3.0 + dP2) / U_dc
 
-    # ---- 6./7. U_diff^0DC and the AC additive current references
-    # the bound uses the mean capacitor-voltage sum of the six arms: the ripple of each arm is
-    # not in phase with its voltage demand, and the margin covers the remainder
-    vmean_sum = (meas[13] + meas[14] + meas[15] + meas[16] + meas[17] + meas[18]) / 6.0
-    U0max = udiff0_bound(U_dc, Ud_p, Ud_n, cp[s0 + K_U0_MARGIN], vmean_sum)
+    # ---- 6./7. U_diff^0DC and the AC additive current references (outer rate)
     u0 = cs[STATE_U0]
-    res = cs[w0 + 21:w0 + 29]
-    # the library kernel's body with scratch from the state vector (no allocation per call)
-    _reference_core(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0,
-                    cp[s0 + K_IMAX], res,
-                    cs[w0 + 35:w0 + 47].reshape((3, 4)), cs[w0 + 47:w0 + 63].reshape((4, 4)),
-                    cs[w0 + 63:w0 + 75].reshape((3, 4)), cs[w0 + 75:w0 + 79],
-                    cs[w0 + 79:w0 + 83], cs[w0 + 83:w0 + 87], cs[w0 + 87:w0 + 91],
-                    cs[w0 + 91:w0 + 95], tmp[0:4], cs[w0 + 95:w0 + 99])
-    if method == 0:
-        u0 = 0.0
-    else:
-        if cp[s0 + K_U0_MODE] < 0.5:
-            e0 = udiff0_estimate(P_ul, I_dc, cp[s0 + K_IDC_MIN])
+    res = cs[w0 + 21:w0 + 29]  # persists between calls: held between outer-rate updates
+    k_out = int(cp[s0 + K_REFCALC_EVERY])
+    cnt = int(cs[STATE_OUTER])
+    cs[STATE_OUTER] = float((cnt + 1) % k_out)
+    if cnt == 0:
+        # the bound uses the mean capacitor-voltage sum of the six arms: the ripple of each
+        # arm is not in phase with its voltage demand, and the margin covers the remainder
+        vmean_sum = (meas[13] + meas[14] + meas[15] + meas[16] + meas[17] + meas[18]) / 6.0
+        U0max = udiff0_bound(U_dc, Ud_p, Ud_n, cp[s0 + K_U0_MARGIN], vmean_sum)
+        cs[STATE_OUTER + 1] = U0max
+        # the library kernel's body with scratch from the state vector (no allocation)
+        _reference_core(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0,
+                        cp[s0 + K_IMAX], res,
+                        cs[w0 + 35:w0 + 47].reshape((3, 4)),
+                        cs[w0 + 47:w0 + 63].reshape((4, 4)),
+                        cs[w0 + 63:w0 + 75].reshape((3, 4)), cs[w0 + 75:w0 + 79],
+                        cs[w0 + 79:w0 + 83], cs[w0 + 83:w0 + 87], cs[w0 + 87:w0 + 91],
+                        cs[w0 + 91:w0 + 95], tmp[0:4], cs[w0 + 95:w0 + 99])
+        if method == 0:
+            u0 = 0.0
         else:
-            # undelivered vertical power of the AC solution, recomputed from the identity
-            e0 = _undelivered_estimate(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm,
-                                       P_ul, I_dc, u0, res, cp[s0 + K_IDC_MIN])
-        u0 = u0_pi_step(cs[STATE_PI_U0:STATE_PI_U0 + 1], cp[s0 + K_U0_KP], cp[s0 + K_U0_KI],
-                        T, e0, -U0max, U0max)
-    cs[STATE_U0] = u0
-    cs[STATE_LIM_PREV] = res[4]
+            if cp[s0 + K_U0_MODE] < 0.5:
+                e0 = udiff0_estimate(P_ul, I_dc, cp[s0 + K_IDC_MIN])
+            else:
+                # undelivered vertical power of the AC solution, recomputed from the identity
+                e0 = _undelivered_estimate(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm,
+                                           P_ul, I_dc, u0, res, cp[s0 + K_IDC_MIN])
+            u0 = u0_pi_step(cs[STATE_PI_U0:STATE_PI_U0 + 1], cp[s0 + K_U0_KP],
+                            cp[s0 + K_U0_KI], T * k_out, e0, -U0max, U0max)
+        cs[STATE_U0] = u0
+        cs[STATE_LIM_PREV] = res[4]
+    else:
+        U0max = cs[STATE_OUTER + 1]
     Isum_p = complex(res[0], res[1])
     Isum_n = complex(res[2], res[3])
 
