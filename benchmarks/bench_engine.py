@@ -180,6 +180,9 @@ def trim_openloop(p: MMCParams, cfg: SimConfig, iters: int = 3, t_trim: float = 
     return float(x[0]), ss.U_diff * np.exp(1j * x[1]), info
 
 
+REPEATS = 3
+
+
 def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
     """Time one run (kernels already compiled) and measure its peak memory."""
     if controller == "paper":
@@ -193,10 +196,18 @@ def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
     # which tracemalloc hooks, so the closed loop's small per-call arrays would be traced and
     # the run would be about 3x slower; the memory is measured in a second, untimed run
     cstate0 = cstate.copy()
-    t0 = time.perf_counter()
-    out = run_engine(p, cfg, grid_table(p), ctrl_kind, cstate, cpar, n_out, names,
-                     raise_on_bound=False)
-    wall_total = time.perf_counter() - t0
+    # best of REPEATS runs: the shared virtual machine's timing noise is one-sided (other
+    # tenants only ever slow a run down), so the minimum estimates the code's cost; the
+    # median is reported beside it
+    walls = []
+    for _ in range(REPEATS):
+        cs = cstate0.copy()
+        t0 = time.perf_counter()
+        out = run_engine(p, cfg, grid_table(p), ctrl_kind, cs, cpar, n_out, names,
+                         raise_on_bound=False)
+        wall_total = time.perf_counter() - t0
+        walls.append(out.wall_time)
+    wall = min(walls)
     tracemalloc.start()
     run_engine(p, cfg, grid_table(p), ctrl_kind, cstate0, cpar, n_out, names,
                raise_on_bound=False)
@@ -211,11 +222,14 @@ def timed_run(p: MMCParams, cfg: SimConfig, controller: str) -> dict:
         "t_end": cfg.t_end,
         "simulated_s": out.stop_time,
         "status": out.status_text,
-        "wall_s": out.wall_time,
+        "wall_s": wall,
+        "wall_s_median": float(np.median(walls)),
+        "repeats": REPEATS,
         "wall_s_incl_python": wall_total,
-        "realtime_factor": out.stop_time / out.wall_time,
-        "steps_per_s": n_steps / out.wall_time,
-        "us_per_step": 1e6 * out.wall_time / n_steps,
+        "realtime_factor": out.stop_time / wall,
+        "realtime_factor_median": out.stop_time / float(np.median(walls)),
+        "steps_per_s": n_steps / wall,
+        "us_per_step": 1e6 * wall / n_steps,
         "peak_traced_MB": peak / 2**20,
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "record_MB": out.rec.nbytes / 2**20,
@@ -308,13 +322,14 @@ def main(argv=None) -> int:
         print(f"compile {model:9s}: cold first {c['cold']['first_call_s']:.2f} s, second "
               f"{c['cold']['second_call_s']:.3f} s; cached first "
               f"{c['cached']['first_call_s']:.2f} s, second {c['cached']['second_call_s']:.3f} s")
-    hdr = (f"{'model':9s} {'N':>5s} {'sim s':>6s} {'wall s':>7s} {'x real':>7s} "
+    hdr = (f"{'model':9s} {'N':>5s} {'sim s':>6s} {'wall s':>7s} {'x real':>7s} {'median':>7s} "
            f"{'steps/s':>9s} {'us/step':>8s} {'peakMB':>7s} {'rssMB':>7s} {'E_end/E0':>8s} status")
     print(hdr)
     rows = list(result["models"].values()) + result["submodule_vs_N"]
     for r in rows:
         print(f"{r['model']:9s} {r['N']:5d} {r['simulated_s']:6.2f} {r['wall_s']:7.3f} "
-              f"{r['realtime_factor']:7.2f} {r['steps_per_s']:9.0f} {r['us_per_step']:8.3f} "
+              f"{r['realtime_factor']:7.2f} {r['realtime_factor_median']:7.2f} "
+              f"{r['steps_per_s']:9.0f} {r['us_per_step']:8.3f} "
               f"{r['peak_traced_MB']:7.1f} {r['peak_rss_MB']:7.0f} "
               f"{r['E_t_end_over_start']:8.3f} {r['status']}")
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -62,3 +62,23 @@ def test_rms_convention_and_power_average(X, Y):
     assert abs(np.mean(x * y) - (X * np.conj(Y)).real) < 1e-9 * scale
     assert abs(np.sqrt(np.mean(x * x)) - abs(X)) < 1e-9 * (1 + abs(X))
     assert abs(inst_to_phasor(x, omega, t) - X) < 1e-9 * (1 + abs(X))
+
+
+def test_kernel_grid_evaluation_matches_schedule_evaluator():
+    """The engine's one-rotation-per-step grid voltage equals the shared schedule evaluator."""
+    from mmcsim.faults import GridSchedule, grid_voltage_abc
+    from mmcsim.faults.sags import BollenSag
+    from mmcsim.sim.kernel import _grid_abc
+
+    tab = GridSchedule(BollenSag("E", 0.2, "b", t_start=0.01, t_clear=0.03)).voltage_table()
+    w = 2 * math.pi * 50
+    dt = 20e-6
+    ch, sh = math.cos(0.5 * w * dt), math.sin(0.5 * w * dt)
+    a, b = np.zeros(3), np.zeros(3)
+    for t in np.arange(0.0, 0.04, 7.3e-4):
+        c0, s0 = math.cos(w * t), math.sin(w * t)
+        c1, s1 = c0 * ch - s0 * sh, s0 * ch + c0 * sh
+        for tt, c, s in ((t, c0, s0), (t + 0.5 * dt, c1, s1)):
+            _grid_abc(tab, tt, c, s, a)
+            grid_voltage_abc(tab, tt, w, b)
+            assert np.max(np.abs(a - b)) < 1e-9 * 265e3

@@ -90,6 +90,28 @@ def phase_phasor(xp, xn, k):
 
 
 @njit(cache=True)
+def phasor_to_inst_rot(X, cos_wt, sin_wt):
+    """Instantaneous value ``sqrt(2) * Re(X * (cos_wt + j sin_wt))`` of an RMS phasor.
+
+    The form of :func:`phasor_to_inst` for callers that evaluate several phasors at one
+    instant and compute the rotation once.
+
+    Parameters
+    ----------
+    X : complex or ndarray of complex
+        RMS phasor.
+    cos_wt, sin_wt : float or ndarray
+        cos(omega t) and sin(omega t).
+
+    Returns
+    -------
+    float or ndarray
+        The waveform value(s).
+    """
+    return _SQRT2 * (X.real * cos_wt - X.imag * sin_wt)
+
+
+@njit(cache=True)
 def phasor_to_inst(X, omega, t):
     """Instantaneous value of an RMS phasor: ``sqrt(2) * Re(X * exp(j*omega*t))``.
 
@@ -107,7 +129,7 @@ def phasor_to_inst(X, omega, t):
     float or ndarray
         The waveform value(s).
     """
-    return _SQRT2 * (X.real * np.cos(omega * t) - X.imag * np.sin(omega * t))
+    return phasor_to_inst_rot(X, np.cos(omega * t), np.sin(omega * t))
 
 
 def inst_to_phasor(x: np.ndarray, omega: float, t: np.ndarray) -> complex:

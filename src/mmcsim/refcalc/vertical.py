@@ -414,7 +414,7 @@ def ac_additive_reference(
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _reference_core(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
     M, A, v, b, bn, y, res, dy, col, betas,

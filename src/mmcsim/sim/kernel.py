@@ -22,11 +22,23 @@ from numba import njit
 
 from mmcsim.control.controller import controller_step
 from mmcsim.control.openloop import openloop_step
-from mmcsim.faults import grid_voltage_abc
+from mmcsim.faults import grid_sequence_at
 from mmcsim.plant.circuit import circuit_rhs, circuit_solve
+from mmcsim.refcalc.sequences import phasor_to_inst_rot, seq_to_abc
 
 CTRL_OPENLOOP = 0
 CTRL_PAPER = 1
+
+
+@njit(cache=True)
+def _grid_abc(sched, t, c, s, ug):
+    # same values as mmcsim.faults.grid_voltage_abc, with the rotation e^{j omega t} = c + j s
+    # computed once per step by the caller instead of two trigonometric calls per phase
+    up, un, u0 = grid_sequence_at(sched, t)
+    ua, ub, uc = seq_to_abc(up, un, u0)
+    ug[0] = phasor_to_inst_rot(ua, c, s)
+    ug[1] = phasor_to_inst_rot(ub, c, s)
+    ug[2] = phasor_to_inst_rot(uc, c, s)
 
 
 @njit(cache=True)
@@ -186,11 +198,19 @@ def run_loop(
     cause = 0
     step = step0
     first = zoh[2 * n_out] < 0.5
+    ch = math.cos(0.5 * omega * dt)
+    sh = math.sin(0.5 * omega * dt)
     for step in range(step0, n_steps):
         t = t0 + step * dt
+        c0 = math.cos(omega * t)
+        s0 = math.sin(omega * t)
+        c1 = c0 * ch - s0 * sh  # e^{j omega (t + dt/2)}
+        s1 = s0 * ch + c0 * sh
+        c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
+        s2 = s1 * ch + c1 * sh
         # ---------------- controller (every T_s), ZOH and optional one-sample delay
         if step % ctrl_every == 0:
-            grid_voltage_abc(sched, t, omega, ug)
+            _grid_abc(sched, t, c0, s0, ug)
             _measure(t, model, i6, vsum6, vsm, Csm, C_arm, N, ug, U_dc, meas)
             if ctrl_kind == CTRL_OPENLOOP:
                 openloop_step(cstate, cpar, meas, t, out)
@@ -247,7 +267,7 @@ def run_loop(
                 S6[j] = el
         # ---------------- record (state at the start of the step)
         if step % rec_every == 0 and ir < n_rec:
-            grid_voltage_abc(sched, t, omega, ug)
+            _grid_abc(sched, t, c0, s0, ug)
             circuit_rhs(i6, u6, ug, R6, R_s, R_dc, U_dc, b)
             circuit_solve(Minv, b, y)
             if step % ctrl_every != 0:
@@ -274,9 +294,9 @@ def run_loop(
         if code != 0:
             break
         # ---------------- RK4 step on (i, u); q = int i dt
-        grid_voltage_abc(sched, t, omega, ug)
+        _grid_abc(sched, t, c0, s0, ug)
         _derivs(i6, u6, S6, ug, Minv, R6, R_s, R_dc, U_dc, b, y, k1i, k1u)
-        grid_voltage_abc(sched, t + 0.5 * dt, omega, ug)
+        _grid_abc(sched, t + 0.5 * dt, c1, s1, ug)
         for j in range(6):
             z_i[j] = i6[j] + 0.5 * dt * k1i[j]
             z_u[j] = u6[j] + 0.5 * dt * k1u[j]
@@ -285,7 +305,7 @@ def run_loop(
             z_i[j] = i6[j] + 0.5 * dt * k2i[j]
             z_u[j] = u6[j] + 0.5 * dt * k2u[j]
         _derivs(z_i, z_u, S6, ug, Minv, R6, R_s, R_dc, U_dc, b, y, k3i, k3u)
-        grid_voltage_abc(sched, t + dt, omega, ug)
+        _grid_abc(sched, t + dt, c2, s2, ug)
         for j in range(6):
             z_i[j] = i6[j] + dt * k3i[j]
             z_u[j] = u6[j] + dt * k3u[j]
