@@ -64,6 +64,7 @@ from mmcsim.control.sequence import SEQ_PAR_SIZE, SEQ_STATE_SIZE, seq_params, se
 from mmcsim.faults.schedule import frt_current_at
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import SteadyState
+from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.udiff0 import KI_PAPER, KP_PAPER, udiff0_bound, udiff0_estimate
 from mmcsim.refcalc.udiff0 import pi_step as u0_pi_step
 from mmcsim.refcalc.vertical import _reference_core, undelivered_power
@@ -588,14 +589,8 @@ def controller_step(cs, cp, meas, t, out):
     # instantaneous product would settle in ~15 ms, during which a sag's power step lands in
     # the capacitors (0.5 pu for 15 ms is a quarter of the stored energy)
     for k in range(3):
-        if k == 0:
-            ea = complex(1.0, 0.0)
-        elif k == 1:
-            ea = complex(_C120, -_S120)
-        else:
-            ea = complex(_C120, _S120)
-        Udk = Ud_p * ea + Ud_n * ea.conjugate() + Ud_0
-        Isk = Is_p * ea + Is_n * ea.conjugate()
+        Udk = phase_phasor(Ud_p, Ud_n, k) + Ud_0
+        Isk = phase_phasor(Is_p, Is_n, k)
         P_ph[k] = (Udk * Isk.conjugate()).real
     dP0 = (P_ab + P_ac) / 3.0
     dP1 = (-2.0 * P_ab + P_ac) / 3.0
@@ -648,13 +643,7 @@ def controller_step(cs, cp, meas, t, out):
     usum = cs[w0 + 32:w0 + 35]
     Ra = cp[s0 + K_RA]
     for k in range(3):
-        if k == 0:
-            ea = complex(1.0, 0.0)
-        elif k == 1:
-            ea = complex(_C120, -_S120)
-        else:
-            ea = complex(_C120, _S120)
-        iac = _SQ2 * ((Isum_p * ea + Isum_n * ea.conjugate()) * ej).real
+        iac = _SQ2 * (phase_phasor(Isum_p, Isum_n, k) * ej).real
         isum_ref[k] = I_dc[k] + iac
         isum = 0.5 * (meas[7 + k] + meas[10 + k])
         o = STATE_AC_0 + k * _PIR2_SSIZE

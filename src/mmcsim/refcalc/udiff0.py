@@ -25,6 +25,8 @@ import math
 
 from numba import njit
 
+from mmcsim.refcalc.sequences import phase_phasor
+
 #: Paper gains of the U_diff^0DC PI: k_p (dimensionless, V/V) and k_i (1/s).
 KP_PAPER = 0.25
 KI_PAPER = 12.0
@@ -107,13 +109,7 @@ def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
     vc = U_sum_dc if v_csum <= 0.0 else v_csum
     pk = 0.0
     for k in range(3):
-        if k == 0:
-            e = complex(1.0, 0.0)
-        elif k == 1:
-            e = complex(_C120, -_S120)
-        else:
-            e = complex(_C120, _S120)
-        a = _SQRT2 * abs(Ud_p * e + Ud_n * e.conjugate())
+        a = _SQRT2 * abs(phase_phasor(Ud_p, Ud_n, k))
         if a > pk:
             pk = a
     head = min(0.5 * U_sum_dc, vc - 0.5 * U_sum_dc)
