@@ -67,7 +67,7 @@ from mmcsim.plant.steady import SteadyState
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.udiff0 import KI_PAPER, KP_PAPER, udiff0_bound, udiff0_estimate
 from mmcsim.refcalc.udiff0 import pi_step as u0_pi_step
-from mmcsim.refcalc.vertical import _reference_core, undelivered_power
+from mmcsim.refcalc.vertical import RCOND, _reference_core, undelivered_power
 
 _SQ2 = math.sqrt(2.0)
 _INV_SQ3 = 1.0 / math.sqrt(3.0)
@@ -157,7 +157,7 @@ PAR_PI_EUL = PAR["pi_Eul"][0]
 (K_TS, K_METHOD, K_PREF, K_QREF, K_ILIM, K_IMAX, K_UDC, K_ZARM_RE, K_ZARM_IM, K_LEQ,
  K_ET_REF, K_U0_KP, K_U0_KI, K_U0_MARGIN, K_IDC_MIN, K_VSM_MAX, K_VARM_MIN, K_IARM_MAX,
  K_OM_MARGIN, K_OM_TIME, K_N, K_DELAY, K_FF_ZERO, K_VERT_ON, K_U0_MODE, K_RA, K_UBASE,
- K_IBASE, K_PROT_ON, K_NFRT, K_OMEGA0, K_UMIN, K_REFCALC_EVERY) = range(33)
+ K_IBASE, K_PROT_ON, K_NFRT, K_OMEGA0, K_UMIN, K_REFCALC_EVERY, K_RCOND) = range(34)
 
 _P_SCAL = PAR["scal"][0]
 
@@ -249,6 +249,12 @@ class ControlConfig:
         and the present PLL angle. 4 (400 us) makes the arm-averaged closed loop about 20 %
         faster (``docs/benchmarks.md``) but moves trip times in the knife-edge fault cases
         (``docs/reproduction.md``), so it is not the default.
+    pinv_rcond : float
+        Rank tolerance of the Moore-Penrose solution of Methods 1 and 3, relative to the
+        largest singular value (default: the library's 1e-10, i.e. the exact pseudoinverse).
+        The pseudoinverse is discontinuous where the matrix loses rank; a tolerance at the
+        accuracy of the method's voltage model (e.g. 0.05) treats nearly singular directions
+        as singular (``docs/reproduction.md``).
     """
 
     method: int = 4
@@ -274,6 +280,7 @@ class ControlConfig:
     om_margin: float = 0.02
     om_time: float = 0.02
     refcalc_every: int = 1
+    pinv_rcond: float = RCOND
 
     def __post_init__(self) -> None:
         _check(self.method in METHODS, "method", self.method, "0, 1, 2, 3 or 4")
@@ -295,6 +302,8 @@ class ControlConfig:
         _check(self.v_arm_min < 1.0, "v_arm_min", self.v_arm_min, "< 1 pu")
         _check(isinstance(self.refcalc_every, int) and 1 <= self.refcalc_every <= 50,
                "refcalc_every", self.refcalc_every, "an integer in 1..50")
+        _check(isinstance(self.pinv_rcond, (int, float)) and 0.0 < self.pinv_rcond < 1.0,
+               "pinv_rcond", self.pinv_rcond, "a number in (0, 1)")
 
 
 def controller_params(
@@ -367,6 +376,9 @@ def controller_params(
     s[K_OMEGA0] = w
     s[K_UMIN] = 0.1 * params.U_base
     s[K_REFCALC_EVERY] = cc.refcalc_every
+    # the rank tolerance only changes the pseudoinverse methods; the 3x3 methods keep the
+    # library's tolerance so that their singularities stay what the paper describes
+    s[K_RCOND] = cc.pinv_rcond if cc.method in (1, 3) else RCOND
 
     def put(name, arr):
         o, n = PAR[name]
@@ -619,7 +631,8 @@ def controller_step(cs, cp, meas, t, out):
                         cs[w0 + 47:w0 + 63].reshape((4, 4)),
                         cs[w0 + 63:w0 + 75].reshape((3, 4)), cs[w0 + 75:w0 + 79],
                         cs[w0 + 79:w0 + 83], cs[w0 + 83:w0 + 87], cs[w0 + 87:w0 + 91],
-                        cs[w0 + 91:w0 + 95], tmp[0:4], cs[w0 + 95:w0 + 99])
+                        cs[w0 + 91:w0 + 95], tmp[0:4], cs[w0 + 95:w0 + 99],
+                        cp[s0 + K_RCOND])
         if method == 0:
             u0 = 0.0
         else:

@@ -325,8 +325,8 @@ def _qr_apply(A, v, betas, n, b, y):
 
 
 @njit(cache=True, error_model="numpy")
-def _svd_solve(M, n, b, y):
-    """Truncated-SVD minimum-norm least-squares solution (rcond = RCOND relative to sigma_1)."""
+def _svd_solve(M, n, b, y, rcond):
+    """Truncated-SVD minimum-norm least-squares solution (``rcond`` relative to sigma_1)."""
     A = np.ascontiguousarray(M[:, :n])
     u, sv, vt = np.linalg.svd(A)
     for i in range(n):
@@ -334,7 +334,7 @@ def _svd_solve(M, n, b, y):
     if sv[0] <= 0.0:
         return
     for r in range(sv.shape[0]):
-        if sv[r] <= RCOND * sv[0]:
+        if sv[r] <= rcond * sv[0]:
             continue
         c = (u[0, r] * b[0] + u[1, r] * b[1] + u[2, r] * b[2]) / sv[r]
         for i in range(n):
@@ -410,19 +410,21 @@ def ac_additive_reference(
     w = np.empty((8, 4))
     _reference_core(
         method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
-        M, A, v, w[0], w[1], w[2], w[3], w[4], w[5], w[6],
+        M, A, v, w[0], w[1], w[2], w[3], w[4], w[5], w[6], RCOND,
     )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _reference_core(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
-    M, A, v, b, bn, y, res, dy, col, betas,
+    M, A, v, b, bn, y, res, dy, col, betas, rcond,
 ):
     """Body of :func:`ac_additive_reference` with caller-provided scratch arrays.
 
     M (3x4), A (4x4), v (3x4) and b, bn, y, res, dy, col, betas (each >= 4 floats); passing
-    them avoids allocations and reference counting of views in the vectorised loop.
+    them avoids allocations and reference counting of views in the vectorised loop. ``rcond``
+    is the rank tolerance (:data:`RCOND` in the public kernels): a matrix with
+    sigma_min <= rcond ||M||_F is solved by the truncated SVD with that relative tolerance.
     """
     for i in range(OUT_SIZE):
         out[i] = 0.0
@@ -470,9 +472,9 @@ def _reference_core(
         bn[k] = b[k] / bmax if bmax > 0.0 else 0.0
     r_prod = _qr_factor(M, n, A, v, betas)
     smin = _smallest_sv(M, n, abs(r_prod))
-    singular = r_prod == 0.0 or smin <= RCOND * fro
+    singular = r_prod == 0.0 or smin <= rcond * fro
     if singular:
-        _svd_solve(M, n, bn, y)
+        _svd_solve(M, n, bn, y, rcond)
     else:
         _qr_apply(A, v, betas, n, bn, y)
         # one step of iterative refinement with the same factors
@@ -716,7 +718,7 @@ def ac_additive_reference_loop(
         _reference_core(
             method, Ug_p[i], Ug_n[i], Ud_p[i], Ud_n[i], Is_p[i], Is_n[i], Z_arm[i],
             p, idc, U0dc[i], I_max[i], o,
-            M, A, v, b, bn, y, res, dy, col, betas,
+            M, A, v, b, bn, y, res, dy, col, betas, RCOND,
         )
         for k in range(OUT_SIZE):
             out[i, k] = o[k]
