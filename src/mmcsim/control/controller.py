@@ -110,6 +110,7 @@ STATE, STATE_SIZE = _layout([
     ("nf_Eul0", _NOTCH_SSIZE), ("nf_Eul1", _NOTCH_SSIZE), ("nf_Eul2", _NOTCH_SSIZE),
     ("pi_Et", 1), ("pi_Eab", 1), ("pi_Eac", 1), ("pi_Eul", 3), ("pi_u0", 1),
     ("u0", 1), ("om_timer", 1), ("udiff", 3), ("lim_prev", 1), ("outer", 2),
+    ("timers", 2),  # cumulative time [U_diff^0DC at its bound, AC references limited], s
     # scratch space of the step function (no allocation in the hot loop)
     ("scratch", 100),
 ])
@@ -143,6 +144,7 @@ STATE_OM_TIMER = STATE["om_timer"][0]
 STATE_UDIFF = STATE["udiff"][0]
 STATE_LIM_PREV = STATE["lim_prev"][0]
 STATE_SCR = STATE["scratch"][0]
+STATE_TIMERS = STATE["timers"][0]
 STATE_OUTER = STATE["outer"][0]  # [sample counter of the outer rate, last U0 bound]
 PAR_SEQ = PAR["seq"][0]
 PAR_PLL = PAR["pll"][0]
@@ -177,7 +179,7 @@ REC_NAMES = (
        "refcalc_singular"]
     + ["i_sum_ref[0]", "i_sum_ref[1]", "i_sum_ref[2]"]
     + ["u_diff_ref[0]", "u_diff_ref[1]", "u_diff_ref[2]"]
-    + ["om_timer"]
+    + ["om_timer", "U0_saturated_time", "refcalc_limited_time"]
 )
 N_REC = len(REC_NAMES)
 N_OUT = 8 + N_REC
@@ -648,6 +650,11 @@ def controller_step(cs, cp, meas, t, out):
         cs[STATE_LIM_PREV] = res[4]
     else:
         U0max = cs[STATE_OUTER + 1]
+    # cumulative times at the controller rate, so the metrics do not depend on the recording
+    if U0max > 0.0 and abs(cs[STATE_U0]) >= 0.99 * U0max:
+        cs[STATE_TIMERS] += T
+    if res[4] > 0.5:
+        cs[STATE_TIMERS + 1] += T
     Isum_p = complex(res[0], res[1])
     Isum_n = complex(res[2], res[3])
 
@@ -713,7 +720,8 @@ def controller_step(cs, cp, meas, t, out):
             P_t, P_ab, P_ac, P_ul[0], P_ul[1], P_ul[2], P_ph[0], P_ph[1], P_ph[2],
             I_dc[0], I_dc[1], I_dc[2], Isum_p.real, Isum_p.imag, Isum_n.real, Isum_n.imag,
             u0, U0max, res[4], res[5], res[6], res[7],
-            isum_ref[0], isum_ref[1], isum_ref[2], ud[0], ud[1], ud[2], tmr)
+            isum_ref[0], isum_ref[1], isum_ref[2], ud[0], ud[1], ud[2], tmr,
+            cs[STATE_TIMERS], cs[STATE_TIMERS + 1])
     for v in vals:
         out[r] = v
         r += 1

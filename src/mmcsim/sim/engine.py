@@ -191,6 +191,7 @@ def run_engine(
     status = np.zeros(4, dtype=np.int64)
     last = np.zeros(13)
     zoh = np.zeros(2 * n_out + 1)
+    ext = np.array([-np.inf, np.inf, 0.0])  # extremes at the controller rate, see run_loop
     args_plant = (Minv, R6, params.R_s, params.R_dc, params.U_dc, params.omega, params.C_arm,
                   params.N, np.ascontiguousarray(grid_schedule, dtype=np.float64), i6, vsum6,
                   vsm, Csm, order, ctrl_kind, cstate, cpar, n_out, rec, i_abort,
@@ -204,7 +205,7 @@ def run_engine(
     step, ir = 0, 0
     while True:
         stop = min(n_steps, step + chunk)
-        run_loop(stop, *head, *args_plant, step, ir)
+        run_loop(stop, *head, *args_plant, step, ir, ext)
         step, ir = int(status[1]), int(status[2])
         if progress is not None:
             progress(step * cfg.dt, cfg.t_end)
@@ -225,17 +226,20 @@ def run_engine(
             "mmcsim_version": __version__,
             "params": params.to_dict(),
             "sim_config": asdict(cfg),
+            "extremes": {"v_sm_max_V": float(ext[0]), "v_sm_min_V": float(ext[1]),
+                         "i_arm_max_A": float(ext[2])},
             "operating_point": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real,
                                                               complex(op.U_g).imag]},
             **(attrs or {}),
         },
     )
-    if code == 3 and raise_on_bound:
-        raise SimulationError(
-            f"run stopped at t = {last[0]:.6f} s: state outside numerical/physical bounds; "
-            f"arm currents [A] = {np.array2string(last[1:7], precision=1)}, "
-            f"capacitor sums [V] = {np.array2string(last[7:13], precision=0)}"
-        )
+    if code == 3:
+        msg = (f"run stopped at t = {last[0]:.6f} s: state outside numerical/physical bounds; "
+               f"arm currents [A] = {np.array2string(last[1:7], precision=1)}, "
+               f"capacitor sums [V] = {np.array2string(last[7:13], precision=0)}")
+        out.attrs["bound_violation"] = msg
+        if raise_on_bound:
+            raise SimulationError(msg)
     return out
 
 

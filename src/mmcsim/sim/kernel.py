@@ -155,7 +155,7 @@ def run_loop(
     Minv, R6, R_s, R_dc, U_dc, omega, C_arm, N,
     sched, i6, vsum6, vsm, Csm, order,
     ctrl_kind, cstate, cpar, n_out,
-    rec, i_abort, v_abort, status, last_state, zoh, step0, ir0,
+    rec, i_abort, v_abort, status, last_state, zoh, step0, ir0, ext,
 ):
     """Run plant steps ``step0 .. n_steps-1``; see :mod:`mmcsim.sim.engine` for the arguments.
 
@@ -163,7 +163,9 @@ def run_loop(
     carries the held and the pending controller outputs and a "first call" flag between
     chunks, ``step0`` is the first step of this chunk and ``ir0`` the next record row.
     ``status`` (int64[4]) returns [code, steps done, records written, trip cause];
-    ``last_state`` (float64[13]) returns [t, i6, vsum6] at the stop.
+    ``last_state`` (float64[13]) returns [t, i6, vsum6] at the stop; ``ext`` (float64[3])
+    accumulates, at every controller sample and independently of the recording rate, the
+    highest submodule voltage, the lowest submodule voltage and the largest |arm current|.
     """
     b = np.zeros(10)
     y = np.zeros(10)
@@ -212,6 +214,13 @@ def run_loop(
         if step % ctrl_every == 0:
             _grid_abc(sched, t, c0, s0, ug)
             _measure(t, model, i6, vsum6, vsm, Csm, C_arm, N, ug, U_dc, meas)
+            for j in range(6):
+                if meas[19 + j] > ext[0]:
+                    ext[0] = meas[19 + j]
+                if meas[25 + j] < ext[1]:
+                    ext[1] = meas[25 + j]
+                if abs(meas[7 + j]) > ext[2]:
+                    ext[2] = abs(meas[7 + j])
             if ctrl_kind == CTRL_OPENLOOP:
                 openloop_step(cstate, cpar, meas, t, out)
             else:

@@ -81,7 +81,14 @@ def to_dataset(out: RunOutput, N: int) -> xr.Dataset:
         "stop_time_s": out.stop_time,
         "trip_cause": out.trip_cause,
         "wall_time_s": out.wall_time,
-        "config_json": json.dumps({k: v for k, v in out.attrs.items() if k != "mmcsim_version"},
-                                  default=str),
+        # extremes accumulated at every controller sample (not limited by the recording rate)
+        "v_sm_max_V": out.attrs.get("extremes", {}).get("v_sm_max_V", float("nan")),
+        "v_sm_min_V": out.attrs.get("extremes", {}).get("v_sm_min_V", float("nan")),
+        "i_arm_max_A": out.attrs.get("extremes", {}).get("i_arm_max_A", float("nan")),
+        "bound_violation": out.attrs.get("bound_violation", ""),
+        "last_state": [float(x) for x in out.last_state],
+        "config_json": json.dumps({k: v for k, v in out.attrs.items()
+                                   if k not in ("mmcsim_version", "extremes",
+                                                "bound_violation")}, default=str),
     })
     return ds

@@ -14,9 +14,14 @@ imbalance, not ripple. Column names (stable, documented in ``docs/reproduction.m
 - ``U0_saturated_s``: time during which |U_diff^0DC| sits at its bound (bound > 0);
 - ``recovery_time_s``: time after clearance until every filtered energy deviation stays below
   ``recovery_threshold`` until the end (NaN if never, or if the run tripped);
-- ``v_sm_max_pu``, ``v_sm_min_pu``: extreme submodule voltages in pu of U_dc/N;
-- ``i_arm_max_pu``: peak arm current in pu of sqrt(2) I_base;
-- ``I_sum_ac_limited_s``: time the AC additive current references spent at their limit.
+- ``v_sm_max_pu``, ``v_sm_min_pu``: extreme submodule voltages in pu of U_dc/N (the engine
+  tracks them at every controller sample, so they do not depend on the recording rate);
+- ``i_arm_max_pu``: peak arm current in pu of sqrt(2) I_base (same);
+- ``I_sum_ac_limited_s``: time the AC additive current references spent at their limit (the
+  controller cumulates it, like ``U0_saturated_s``).
+
+The energy peaks are taken from the recorded (notch-filtered, hence smooth) energies; at the
+default 1 ms recording they are within about 2 % of the 0.1 ms values.
 """
 
 from __future__ import annotations
@@ -100,9 +105,16 @@ def run_metrics(
         drift = float(np.max(np.mean(Eul[win], axis=0)))
     else:
         drift = math.nan
-    u0 = np.abs(ds["U0dc"].values)
-    u0max = ds["U0dc_max"].values
-    sat = (u0max > 0) & (u0 >= 0.99 * u0max)
+    # time at the bound / at the limit: cumulated by the controller at every sample (the last
+    # record misses at most one recording interval); older results: counted on the records
+    if "U0_saturated_time" in ds and t.size:
+        u0_sat_s = float(ds["U0_saturated_time"].values[-1])
+        lim_s = float(ds["refcalc_limited_time"].values[-1])
+    else:
+        u0 = np.abs(ds["U0dc"].values)
+        u0max = ds["U0dc_max"].values
+        u0_sat_s = float(np.sum((u0max > 0) & (u0 >= 0.99 * u0max)) * dt)
+        lim_s = float(np.sum(ds["refcalc_limited"].values > 0.5) * dt)
     rec = math.nan
     if not tripped and t_clear > 0 and stop > t_clear:
         dev = np.maximum(np.max(Eul, axis=1), np.maximum(Eab, Eac))
@@ -113,6 +125,16 @@ def run_metrics(
         elif bad[-1] < t.size - 1:
             rec = float(t[bad[-1] + 1] - t_clear)
     vsm_n = p.U_dc / p.N
+    # extremes: accumulated by the engine at every controller sample when available
+    vmax = float(ds.attrs.get("v_sm_max_V", np.nan))
+    vmin = float(ds.attrs.get("v_sm_min_V", np.nan))
+    imax = float(ds.attrs.get("i_arm_max_A", np.nan))
+    if not np.isfinite(vmax):
+        vmax = float(np.nanmax(ds["v_max"].values))
+    if not np.isfinite(vmin):
+        vmin = float(np.nanmin(ds["v_min"].values))
+    if not np.isfinite(imax):
+        imax = float(np.nanmax(np.abs(ds["i_arm"].values)))
     return {
         "status": status,
         "tripped": tripped,
@@ -123,10 +145,10 @@ def run_metrics(
         "peak_E_ac_rel": peak(Eac),
         "drift_at_clear_rel": drift,
         "sustained_drift": bool(drift > drift_threshold) if math.isfinite(drift) else False,
-        "U0_saturated_s": float(np.sum(sat) * dt),
+        "U0_saturated_s": u0_sat_s,
         "recovery_time_s": rec,
-        "v_sm_max_pu": float(np.nanmax(ds["v_max"].values) / vsm_n),
-        "v_sm_min_pu": float(np.nanmin(ds["v_min"].values) / vsm_n),
-        "i_arm_max_pu": float(np.nanmax(np.abs(ds["i_arm"].values)) / (math.sqrt(2) * p.I_base)),
-        "I_sum_ac_limited_s": float(np.sum(ds["refcalc_limited"].values > 0.5) * dt),
+        "v_sm_max_pu": vmax / vsm_n,
+        "v_sm_min_pu": vmin / vsm_n,
+        "i_arm_max_pu": imax / (math.sqrt(2) * p.I_base),
+        "I_sum_ac_limited_s": lim_s,
     }
