@@ -64,7 +64,7 @@ def test_vertical_control_off_trips_by_undervoltage_at_first_crossing(tripped_ru
     control period earlier."""
     p, out, t, E = tripped_run
     assert out.status_text == "tripped"
-    assert out.trip_cause == "submodule capacitor undervoltage"
+    assert out.trip_cause == "arm capacitor under-voltage"
     v = np.sqrt(E)
     below = np.nonzero(v.min(axis=1) < ControlConfig().v_arm_min)[0]
     assert below.size > 0

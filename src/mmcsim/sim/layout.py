@@ -37,7 +37,7 @@ OUT_REC = 8
 TRIP_CAUSES = {
     0: "",
     1: "submodule capacitor overvoltage",
-    2: "submodule capacitor undervoltage",
+    2: "arm capacitor under-voltage",
     3: "arm overcurrent",
     4: "sustained overmodulation",
     5: "AC overcurrent",

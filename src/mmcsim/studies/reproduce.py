@@ -172,9 +172,13 @@ def reproduce(
     from tqdm import tqdm
 
     out = Path(out)
+    if overrides:
+        from mmcsim.studies.scenario import scenario_from_dict
+
+        scenario_from_dict(overrides, base=paper_scenario("rated"))  # fail early, clearly
+    pairs = run_matrix(scenarios, methods)
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)
-    pairs = run_matrix(scenarios, methods)
     base_dt = 1e-3
     job_list = [{"scenario": s, "method": m, "model": model, "timing": timing,
                  "rec_dt": 1e-4 if (s, m) in FINE else base_dt, "run_dir": str(run_dir),
@@ -184,10 +188,6 @@ def reproduce(
     rows: list[dict] = []
     bar = tqdm(total=len(job_list), desc="reproduce", unit="run",
                disable=not progress or not sys.stderr.isatty())
-    if overrides:
-        from mmcsim.studies.scenario import scenario_from_dict
-
-        scenario_from_dict(overrides, base=paper_scenario("rated"))  # fail early, clearly
     if jobs == 1:
         for j in job_list:
             rows.append(_run_one(j))
@@ -312,11 +312,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Entry of ``mmcsim reproduce``."""
-    methods = tuple(int(x) for x in str(args.methods).split(","))
-    for m in methods:
-        if m not in (0, 1, 2, 3, 4):
-            raise ValueError(f"parameter 'methods' contains {m!r}: allowed are 0, 1, 2, 3, 4")
-    scen = args.scenarios.split(",") if args.scenarios else None
+    methods = []
+    for x in str(args.methods).split(","):
+        x = x.strip()
+        if x not in ("0", "1", "2", "3", "4"):
+            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: "
+                             "give a comma-separated subset of 0, 1, 2, 3, 4")
+        methods.append(int(x))
+    methods = tuple(methods)
+    scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
+    from mmcsim.studies.paper import PAPER_SCENARIOS
+
+    for x in scen or []:
+        if x not in PAPER_SCENARIOS:
+            raise ValueError(f"parameter '--scenarios' contains {x!r}: allowed are "
+                             f"{', '.join(PAPER_SCENARIOS)}")
     t0 = time.perf_counter()
     rows = reproduce(args.out, model=args.model,
                      timing="paper" if args.paper_timing else "short", scenarios=scen,
