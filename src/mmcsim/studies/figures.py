@@ -129,7 +129,7 @@ def power_balance_figure(rows: list[dict], scenario: str, method: int, timing: s
         ax.plot(ds.time, p_ac[:, k] / b["S"], color="tab:red", lw=0.8, label="AC part")
         ax.plot(ds.time, p_u0[:, k] / b["S"], color="tab:green", lw=0.8,
                 label="$-2U_{diff}^{0DC}I_{sum}^{kDC}$")
-        ax.set_ylabel(f"$P_{{u\\to l}}^{'abc'[k]}$ (pu)")
+        ax.set_ylabel(f"$P_{{u\\to l}}^{'abc'[k]}$ (pu of $S_n$)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=3)
     axes[-1].set_xlabel("time (s)")
@@ -151,19 +151,23 @@ def waveform_figure(rows: list[dict], scenario: str, method: int, timing: str, t
         w = ds.sel(time=slice(t0 - 0.04, t0 + 0.1))
         t = w.time.values
         ax = axes[:, col]
-        ax[0].plot(t, w["u_g"].values / (np.sqrt(2) * b["U"]))
-        ax[0].set_ylabel("$u_g$ (pu)")
+        ug = ax[0].plot(t, w["u_g"].values / (np.sqrt(2) * b["U"]))
+        ax[0].set_ylabel("$u_g$ (pu of $\\sqrt{2}U_{base}$)")
         ax[1].plot(t, w["i_s"].values / (np.sqrt(2) * b["I"]))
-        ax[1].set_ylabel("$i_s$ (pu)")
-        ax[2].plot(t, w["u_arm"].values / 1e3, lw=0.7)
+        ax[1].set_ylabel("$i_s$ (pu of $\\sqrt{2}I_{base}$)")
+        ua = ax[2].plot(t, w["u_arm"].values / 1e3, lw=0.7)
         ax[2].set_ylabel("$u_{u,l}$ (kV)")
         ax[3].plot(t, w["i_arm"].values / (np.sqrt(2) * b["I"]), lw=0.7)
-        ax[3].set_ylabel("$i_{u,l}$ (pu)")
+        ax[3].set_ylabel("$i_{u,l}$ (pu of $\\sqrt{2}I_{base}$)")
         p = np.sum(w["u_g"].values * w["i_s"].values, axis=1) / b["S"]
-        ax[4].plot(t, p, label="$p_{ac}$ (pu)")
-        ax[4].plot(t, w["i_dc"].values / (b["S"] / b["Udc"]), label="$i_{dc}$ (pu)")
-        ax[4].legend(fontsize=7)
+        ax[4].plot(t, p, label="$p_{ac}$ (pu of $S_n$)")
+        ax[4].plot(t, w["i_dc"].values / (b["S"] / b["Udc"]), label="$i_{dc}$ (pu of $S_n/U_{dc}$)")
+        ax[4].legend(fontsize=7, loc="upper right")
         ax[4].set_xlabel("time (s)")
+        if col == 1:
+            ax[0].legend(ug, ["a", "b", "c"], fontsize=7, ncol=3, loc="upper right")
+            ax[2].legend(ua, ["ua", "ub", "uc", "la", "lb", "lc"], fontsize=6, ncol=6,
+                         loc="upper right")
         for a in ax:
             a.axvline(t0, color="k", lw=0.6, ls="--")
             a.grid(alpha=0.3)
