@@ -75,21 +75,24 @@ def fault_specs(draw):
                      t_clear=0.2)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(fault=fault_specs(), method=st.integers(0, 4))
 def test_random_sags_end_with_an_outcome(fault, method):
     """Any sag, any method: the run ends with a recorded outcome, never NaN, exception or hang."""
     s = paper_scenario("rated", method, "averaged").with_(sim={"t_end": 0.25}, fault=fault)
     ds = s.run()
     m = run_metrics(ds)
-    assert m["status"] in ("completed", "tripped", "numerical or physical bound violated")
+    # with the protection on, the trips (2 pu arm current, 1.4 pu submodule voltage) come long
+    # before the solver guard (20 pu, 3 U_dc), so a bound violation would be a defect
+    assert m["status"] in ("completed", "tripped"), ds.attrs.get("bound_violation")
     if m["tripped"]:
         assert m["trip_cause"] and 0.0 < m["trip_time_s"] <= 0.25 + 1e-9
     stop = ds.attrs["stop_time_s"]
     good = ds.time.values <= stop
     for v in ("i_arm", "v_sum", "E_ul_f", "U0dc", "I_sum_pos_re"):
         assert np.all(np.isfinite(ds[v].values[good])), v
-    assert simulated_outcome(m) in ("survive", "drift", "trip", "error")
+    assert simulated_outcome(m) == ("trip" if m["tripped"] else
+                                    "drift" if m["sustained_drift"] else "survive")
 
 
 def test_paper_outcome_encoding():
