@@ -4,13 +4,16 @@ Runs the built-in map studies (``mmcsim.sweep.study.preset_study``) with the def
 backend on all local cores: every run is an arm-averaged simulation of 1.5 simulated seconds
 (fault at 0.5 s, cleared at 1.25 s, controller of the paper, protection on; a run that trips
 stops early). Reports wall time, runs per minute, warm-up and per-run wall-time statistics
-(``timing.csv``), outcome counts per method, writes ``benchmarks/results/sweep.json`` and
-copies the map figures into ``docs/figures/`` (sequence map; (V, phase) maps of types C, D).
+(``timing.csv``), outcome counts per method and the load average of the machine before and
+after each study, writes ``benchmarks/results/sweep.json`` (after every study, so an
+interrupted benchmark keeps the finished ones) and copies the map figures into
+``--figures-dir`` (default ``docs/figures/``; sequence map; (V, phase) maps of types C, D).
 
 Usage::
 
     PYTHONPATH=src python benchmarks/bench_sweep.py [--presets sequence bollen]
-        [--resolution fine] [--jobs 2] [--out /tmp/mmcsim_bench_sweep]
+        [--resolution coarse fine] [--jobs 2] [--out /tmp/mmcsim_bench_sweep]
+        [--figures-dir docs/figures]
 """
 
 from __future__ import annotations
@@ -57,7 +60,7 @@ def cpu_model() -> str:
     return platform.processor()
 
 
-def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
+def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path) -> dict:
     study = preset_study(preset, resolution)
     folder = out / study.name
     if folder.exists():
@@ -66,9 +69,11 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
     n_unique = len({p.run_id for p in points})
     print(f"{study.name}: {study.size} grid points, {n_unique} distinct runs "
           f"(axes {dict(zip(study.axes, study.shape, strict=True))})", flush=True)
+    load_before = [round(x, 2) for x in os.getloadavg()]
     t0 = time.perf_counter()
-    res = run_sweep(study, folder, backend="joblib", n_jobs=jobs, progress=True)
+    res = run_sweep(study, folder, backend="joblib", n_jobs=jobs)  # bar only on a terminal
     wall = time.perf_counter() - t0
+    load_after = [round(x, 2) for x in os.getloadavg()]
     with (folder / "timing.csv").open() as fh:
         walls = [float(r["wall_s"]) for r in csv.DictReader(fh)]
     df = load_results(folder)
@@ -83,13 +88,15 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
     for f in figs:
         # docs keep the sequence map and the (V, phase) maps of types C and D
         if f.suffix == ".png" and not any(f"_{t}." in f.name for t in "EFG"):
-            dst = ROOT / "docs" / "figures" / f"sweep_{study.name}_{f.name}"
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            dst = fig_dir / f"sweep_{study.name}_{f.name}"
             shutil.copyfile(f, dst)
-            copied.append(str(dst.relative_to(ROOT)))
+            copied.append(str(dst.relative_to(ROOT)) if dst.is_relative_to(ROOT) else str(dst))
     sim_s = study.base.sim.t_end
     out_d = {
         "study": study.name,
         "grid_points": study.size,
+        "neg_ratio_values": len(study.axes["neg_ratio"]) if "neg_ratio" in study.axes else None,
         "runs": res.n_run,
         "failed": res.n_failed,
         "simulated_s_per_run": sim_s,
@@ -104,6 +111,8 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
                        "max": round(max(walls), 4), "sum": round(sum(walls), 1)},
         "parallel_efficiency": round(sum(walls) / (jobs * wall), 3),
         "maps_wall_s": round(t_fig, 2),
+        "loadavg_1_5_15_before": load_before,
+        "loadavg_1_5_15_after": load_after,
         "outcomes": counts,
         "figures": copied,
     }
@@ -114,25 +123,29 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presets", nargs="+", default=["sequence", "bollen"])
-    ap.add_argument("--resolution", default="fine")
+    ap.add_argument("--resolution", nargs="+", default=["fine"], choices=("coarse", "fine"))
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--out", type=Path, default=Path("/tmp/mmcsim_bench_sweep"))
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "sweep.json")
+    ap.add_argument("--figures-dir", type=Path, default=ROOT / "docs" / "figures",
+                    help="where the map figures are copied (default docs/figures)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     code = git_state()
-    results = [bench_one(p, a.resolution, a.jobs, a.out) for p in a.presets]
     doc = {
         "machine": {"cpu_model": cpu_model(), "nproc": os.cpu_count(),
                     "affinity": len(os.sched_getaffinity(0)), "python": platform.python_version(),
                     "numpy": np.__version__, "numba": numba.__version__,
                     "platform": platform.platform()},
         "code": code,
-        "benchmarks": results,
+        "benchmarks": [],
     }
     a.json.parent.mkdir(parents=True, exist_ok=True)
-    a.json.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {a.json}")
+    for r in a.resolution:
+        for p in a.presets:
+            doc["benchmarks"].append(bench_one(p, r, a.jobs, a.out, a.figures_dir))
+            a.json.write_text(json.dumps(doc, indent=1) + "\n")
+            print(f"wrote {a.json}", flush=True)
 
 
 if __name__ == "__main__":

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import cmath
+import csv
 import importlib.util
+import io
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -165,14 +168,131 @@ def test_serial_table_content(reference):
     assert (out / "study.json").exists() and (out / "timing.csv").exists()
 
 
+def test_table_cells_follow_the_csv_convention(reference):
+    """Booleans true/false and NaN as an empty cell, as metrics.csv (docs/user-guide.md)."""
+    text, _ = reference
+    rows = list(csv.DictReader(io.StringIO(text)))
+    cells = {c for r in rows for c in r.values()}
+    assert not cells & {"True", "False", "nan", "NaN", "None"}
+    assert {r["tripped"] for r in rows} <= {"true", "false"}
+    assert {r["sustained_drift"] for r in rows} <= {"true", "false"}
+    for r in rows:
+        assert (r["trip_delay_s"] == "") == (r["tripped"] == "false")
+        if r["tripped"] == "false":
+            assert r["trip_time_s"] == ""  # NaN metric: empty cell
+        else:
+            assert float(r["trip_delay_s"]) > 0
+
+
+def _legacy(text: str) -> str:
+    """The same table as the sweep runner wrote it before the convention (True/False/nan)."""
+    rows = list(csv.reader(io.StringIO(text)))
+    header = rows[0]
+    numeric = {"trip_time_s", "peak_E_ul_rel", "drift_at_clear_rel", "U0_saturated_s",
+               "trip_delay_s"}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for r in rows[1:]:
+        w.writerow([{"true": "True", "false": "False"}.get(c, c) if h not in numeric
+                    else (c or "nan") for h, c in zip(header, r, strict=True)])
+    return buf.getvalue()
+
+
+def test_resume_normalises_a_legacy_table(reference, tmp_path):
+    """A table written with True/False/nan resumes into the same bytes as a fresh sweep."""
+    text, _ = reference
+    legacy = _legacy(text)
+    assert "True" in legacy and "nan" in legacy
+    lines = legacy.splitlines(keepends=True)
+    (tmp_path / "results.csv").write_text("".join(lines[:3]))  # header + 2 finished runs
+    legacy_df = load_results_of_text(tmp_path, legacy)
+    res = run_sweep(small_study(), tmp_path, backend="serial", resume=True, progress=False)
+    assert (res.n_skipped, res.n_run) == (2, 4)
+    assert res.path.read_text() == text
+    # load_results reads both conventions into the same frame
+    new_df = load_results(tmp_path)
+    assert new_df.equals(legacy_df)
+    assert new_df["tripped"].dtype == bool and new_df["trip_delay_s"].dtype == float
+
+
+def load_results_of_text(folder: Path, text: str):
+    other = folder / "legacy"
+    other.mkdir()
+    (other / "results.csv").write_text(text)
+    return load_results(other)
+
+
+def test_progress_bar_only_on_a_terminal(reference, tmp_path, capsys):
+    """Default: no bar when stderr is not a tty (as mmcsim run); progress=True forces one."""
+    _, out = reference
+    folder = tmp_path / "copy"
+    shutil.copytree(out, folder)
+    assert not sys.stderr.isatty()  # capsys replaces it
+    run_sweep(small_study(), folder, backend="serial", resume=True)  # progress=None
+    assert capsys.readouterr().err == ""
+    run_sweep(small_study(), folder, backend="serial", resume=True, progress=True)
+    assert "6/6" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--quiet", "-q", "--no-progress"])
+def test_quiet_flag_and_alias(flag):
+    import argparse
+
+    from mmcsim.sweep import cmd_map, cmd_sweep
+
+    for mod, argv in ((cmd_sweep, ["s.toml"]), (cmd_map, ["out"])):
+        args = mod.add_arguments(argparse.ArgumentParser()).parse_args([*argv, flag])
+        assert args.quiet is True
+        args = mod.add_arguments(argparse.ArgumentParser()).parse_args(argv)
+        assert args.quiet is False
+
+
+def _pids(folder: Path) -> list[int]:
+    with (folder / "timing.csv").open() as fh:
+        return [int(r["worker"].rsplit(":", 1)[1]) for r in csv.DictReader(fh)]
+
+
+def _barrier(folder: str, n: int, timeout: float) -> dict:
+    """A joblib task: register this process, wait (up to timeout) until n processes have."""
+    d = Path(folder)
+    (d / str(os.getpid())).touch()
+    t0 = time.monotonic()
+    while len(list(d.iterdir())) < n and time.monotonic() - t0 < timeout:
+        time.sleep(0.01)
+    return {"pid": os.getpid(), "seen": len(list(d.iterdir()))}
+
+
+def test_joblib_backend_uses_two_worker_processes(tmp_path):
+    """The joblib backend with n_jobs=2 runs tasks in 2 processes at the same time.
+
+    Each task waits until two distinct processes have registered, so the test cannot pass
+    unless a second worker picks up a task while the first one is still busy.
+    """
+    pytest.importorskip("joblib")
+    from mmcsim.sweep.runner import _joblib
+
+    tasks = [(str(tmp_path), 2, 60.0)] * 6
+    res = list(_joblib(tasks, n_jobs=2, func=_barrier))
+    assert len(res) == 6
+    assert len({r["pid"] for r in res}) == 2 and os.getpid() not in {r["pid"] for r in res}
+    assert all(r["seen"] == 2 for r in res)
+
+
 def test_joblib_two_workers_identical(reference, tmp_path):
     pytest.importorskip("joblib")
     text, _ = reference
     res = run_sweep(small_study(), tmp_path, backend="joblib", n_jobs=2, progress=False)
     assert res.n_run == 6
     assert res.path.read_text() == text
-    workers = {line.split(",")[2] for line in (tmp_path / "timing.csv").read_text().split()[1:]}
-    assert len(workers) >= 1
+    # Which process runs which task is up to loky: a worker that is free takes the next task,
+    # so with 6 short runs one process may legitimately run all of them (the other still
+    # starting up). Guaranteed here: every run went to a worker process (not this one) and at
+    # most n_jobs = 2 of them; the number actually used is recorded. That the backend does use
+    # two processes concurrently is shown by test_joblib_backend_uses_two_worker_processes.
+    pids = set(_pids(tmp_path))
+    print(f"joblib, n_jobs=2: 6 runs in {len(pids)} worker process(es)")
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2
 
 
 def test_dask_local_cluster_identical(reference, tmp_path):
@@ -184,10 +304,13 @@ def test_dask_local_cluster_identical(reference, tmp_path):
         with distributed.Client(cluster) as client:
             res = run_sweep(small_study(), tmp_path, client=client, progress=False)
             assert res.backend == "dask" and res.n_run == 6
-            # the runs really went to the cluster's worker processes
-            pids = {int(line.rsplit(":", 1)[1]) for line in
-                    (tmp_path / "timing.csv").read_text().split()[1:]}
+            # the runs really went to both of the cluster's worker processes: the scheduler
+            # assigns the 6 tasks (submitted at once, no dependencies) to the least occupied
+            # worker with free slots, so both single-threaded workers get tasks
+            pids = set(_pids(tmp_path))
+            cluster_pids = set(client.run(os.getpid).values())
             assert os.getpid() not in pids
+            assert pids == cluster_pids and len(pids) == 2
     finally:
         cluster.close()
     assert res.path.read_text() == text
@@ -282,6 +405,12 @@ def test_failing_runs_recorded_and_sweep_continues(tmp_path, monkeypatch):
     assert "parameter 'P' = 2.0 is not allowed" in df["error"][1]
     assert df["error"][2] == "FloatingPointError: simulated blow-up in the engine"
     assert df["error"][0] == "" and df["error"][3] == ""
+    # failed runs leave their metric cells empty: a nullable boolean column, NaN trip delays
+    assert df["tripped"].dtype == "boolean" and df["tripped"].isna().tolist() == [
+        False, True, True, False]
+    assert df["trip_delay_s"][1:3].isna().all()
+    text = (tmp_path / "results.csv").read_text()
+    assert "nan" not in text and "True" not in text and "False" not in text
     assert calls == [0.5, 0.7, 0.9]  # the sweep went on after both failures
 
 
@@ -304,6 +433,40 @@ def test_conditioning_follows_the_singular_sets():
     assert np.all(rcond_of(2, up, np.array(in_pt), is_p, 0.005 + 0.18j, 0.01 + 0.15j) < 1e-6)
 
 
+def test_presets_sample_every_singular_ring():
+    """The sequence presets contain the ratios where each method's matrix is singular."""
+    from mmcsim.sweep.maps import controller_current, rcond_of, singular_ratios
+    from mmcsim.sweep.study import preset_study
+
+    for res in ("coarse", "fine"):
+        st = preset_study("sequence", res)
+        ratios = st.axes["neg_ratio"]
+        sc = scenario_from_dict(st.points()[0].scenario)
+        z_s, z_arm = sc.params.z_s_pu, sc.params.z_arm_pu
+        i_s = controller_current(np.array([0.5]), sc.op.P, sc.op.Q, sc.control.i_lim,
+                                 sc.fault.i_s_pos)
+        sing = singular_ratios(0.5, complex(i_s[0]), z_s, z_arm, r_max=1.5)
+        assert [round(sing[m][0], 3) for m in range(5)] == [1.0, 1.0, 1.126, 1.126, 1.083]
+        assert all(len(v) == 1 for v in sing.values())
+        assert ratios == sorted(set(ratios)) and ratios[0] == 0.0 and ratios[-1] == 1.5
+        for m in range(5):
+            r = sing[m][0]
+            assert any(abs(x - r) < 1e-11 for x in ratios)
+            # on the ring at any angle: exactly singular; off it (nearest other values): not
+            un = 0.5 * r * np.exp(1j * np.radians([0.0, 25.2, 200.0]))
+            assert np.all(rcond_of(m, np.full(3, 0.5 + 0j), un, i_s, z_s, z_arm) < 1e-9)
+            others = [x for x in ratios if abs(x - r) > 1e-6]
+            near = min(others, key=lambda x: abs(x - r))
+            assert rcond_of(m, 0.5 + 0j, 0.5 * near + 0j, i_s, z_s, z_arm)[0] > 1e-5
+        # the grid points on the rings really are the singular scenarios
+        pts = [p for p in st.points() if p.values["neg_ratio"] == ratios[ratios.index(
+            min(ratios, key=lambda x: abs(x - sing[2][0])))]]
+        f = pts[0].scenario["fault"]
+        assert abs(abs(complex(*f["u_neg"])) / abs(complex(*f["u_pos"])) - sing[2][0]) < 1e-10
+    assert preset_study("sequence", "coarse").size == 5 * 9 * 12
+    assert 0.0 in preset_study("bollen", "coarse").axes["fault.V"]
+
+
 def test_maps_and_cli(reference, tmp_path, capsys):
     from mmcsim.sweep.cli import main
 
@@ -319,7 +482,7 @@ def test_maps_and_cli(reference, tmp_path, capsys):
                  "--no-progress", "--dry-run"]) == 0
     assert "6 points" in capsys.readouterr().out and not dest.exists()
     assert main(["sweep", str(study), "--out", str(dest), "--backend", "serial",
-                 "--no-progress"]) == 0
+                 "--quiet"]) == 0
     assert "6 run now, 0 already finished, 0 failed" in capsys.readouterr().out
     assert main(["sweep", str(study), "--out", str(dest), "--no-progress"]) == 2  # no --resume
     assert "exists" in capsys.readouterr().err

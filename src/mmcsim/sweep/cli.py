@@ -1,7 +1,7 @@
 """Command-line functions of ``mmcsim sweep`` and ``mmcsim map``.
 
 ``mmcsim sweep study.toml [--out DIR] [--backend joblib|serial|dask] [--jobs N]
-[--scheduler tcp://host:8786] [--resume] [--netcdf] [--maps] [--dry-run]``
+[--scheduler tcp://host:8786] [--resume] [--netcdf] [--quiet] [--maps] [--dry-run]``
 
 ``mmcsim map DIR`` draws the survival maps of a finished (or partial) sweep;
 ``mmcsim map --preset sequence|bollen [--resolution coarse|fine] --out DIR`` runs a built-in
@@ -36,7 +36,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "finished runs")
     g.add_argument("--netcdf", action="store_true",
                    help="also write every run's dataset to <out>/runs/<run_id>.nc")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--quiet", "-q", "--no-progress", dest="quiet", action="store_true",
+                   help="no progress bar (it is shown only when stderr is a terminal; "
+                        "--no-progress is an alias)")
 
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -97,7 +99,7 @@ def _run(study: Study, out: Path, args: argparse.Namespace) -> int:
         study = replace(study, save_netcdf=True)
     res = run_sweep(study, out, backend=args.backend, n_jobs=args.jobs,
                     scheduler=args.scheduler, resume=args.resume,
-                    progress=not args.no_progress)
+                    progress=False if args.quiet else None)
     rate = 60.0 * res.n_run / res.wall_s if res.wall_s > 0 else float("nan")
     print(f"{study.name}: {res.n_points} points, {res.n_run} run now, {res.n_skipped} already "
           f"finished, {res.n_failed} failed; {res.wall_s:.1f} s ({rate:.0f} runs/min) -> "

@@ -106,6 +106,68 @@ def rcond_of(method: int, Ug_p: np.ndarray, Ug_n: np.ndarray, Is_p: np.ndarray,
     return rc.reshape(shape)
 
 
+def singular_ratios(u_pos: float, i_s: complex, z_s: complex, z_arm: complex,
+                    r_max: float = 2.0) -> dict[int, list[float]]:
+    r"""Ratios :math:`|U^-|/|U^+|` at which each method's matrix is exactly singular.
+
+    In the plane of a ``sequence`` map (fixed :math:`|U^+|`, prescribed FRT current
+    :math:`I_s^+`, :math:`I_s^- = 0`) every method's matrix is singular on whole rings of
+    constant ratio (any angle of :math:`U^-`): Methods 0/1 (built on :math:`U_g`) at
+    :math:`|U^-| = |U^+|`, Methods 2/3 (:math:`U_{diff}`) at :math:`|U_{diff}^-| =
+    |U_{diff}^+|`, i.e. ratio :math:`|U^+ + Z_{eq} I_s^+|/|U^+|`, and Method 4 where the
+    determinant of its matrix changes sign along the radius (found by bisection to machine
+    precision on the ray of angle 0).
+
+    Parameters
+    ----------
+    u_pos : float
+        :math:`|U^+|` (pu).
+    i_s : complex
+        Positive-sequence grid current the controller injects, PLL frame (pu).
+    z_s, z_arm : complex
+        Phase reactor and arm impedances (pu).
+    r_max : float
+        Largest ratio searched for Method 4.
+
+    Returns
+    -------
+    dict
+        method -> sorted list of singular ratios in ``(0, r_max]``.
+    """
+    up = abs(float(u_pos))
+    z_eq = complex(z_s) + complex(z_arm) / 2
+    i_s = complex(i_s)
+    r_diff = abs(up + z_eq * i_s) / up
+
+    def det4(r: float) -> float:
+        return float(np.linalg.det(method_matrix(4, up, up * r, up + z_eq * i_s, up * r,
+                                                 i_s, 0j, complex(z_arm))))
+
+    roots = []
+    grid = np.linspace(0.0, r_max, 401)[1:]
+    vals = [det4(r) for r in grid]
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:], strict=True):
+        if fa == 0.0:
+            roots.append(float(a))
+        elif fa * fb < 0.0:
+            for _ in range(200):
+                c = 0.5 * (a + b)
+                if c in (a, b):
+                    break
+                fc = det4(c)
+                if fc == 0.0:
+                    a = b = c
+                    break
+                if (fc < 0.0) == (fa < 0.0):
+                    a, fa = c, fc
+                else:
+                    b = c
+            roots.append(0.5 * (a + b))
+    within = [r for r in (1.0,) if r <= r_max]
+    diff = [r_diff] if r_diff <= r_max else []
+    return {0: within, 1: within, 2: diff, 3: diff, 4: sorted(roots)}
+
+
 def singular_points(u_pos: float | None = None, i_s: complex | None = None,
                     tol: float = 1e-3) -> dict[str, list[tuple[float, float, str]]]:
     """List the paper's singular sags as ``(|U-|/|U+|, angle of U- rel. U+ in deg, label)``.

@@ -10,6 +10,11 @@ the completion order. ``resume=True`` reads the existing table and skips the fin
 A failing run (invalid parameters, an exception in the engine) is recorded with
 ``outcome = "error"`` and its message in ``error``; a numerical blow-up is recorded with the
 engine's status (``outcome = "blow-up"``). Neither stops the sweep.
+
+Cells follow the project's CSV convention (``mmcsim.io.write_metrics_csv``, ``metrics.csv``):
+booleans are ``true`` / ``false``, NaN (and None) is an empty cell; other floats are written by
+``repr`` (round-trip exact). :func:`load_results` parses them back; on resume, the text cells of
+a table written before this convention (``True`` / ``False`` / ``nan``) are normalised.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import io
 import json
 import math
 import os
+import sys
 import tempfile
 import time
 import warnings
@@ -146,7 +152,8 @@ def _serial(tasks: list[tuple], **_: Any) -> Iterator[dict]:
         yield run_point(*t)
 
 
-def _joblib(tasks: list[tuple], n_jobs: int | None = None, **_: Any) -> Iterator[dict]:
+def _joblib(tasks: list[tuple], n_jobs: int | None = None, func: Callable = run_point,
+            **_: Any) -> Iterator[dict]:
     try:
         from joblib import Parallel, delayed
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -154,7 +161,7 @@ def _joblib(tasks: list[tuple], n_jobs: int | None = None, **_: Any) -> Iterator
             from exc
     par = Parallel(n_jobs=n_jobs or -1, return_as="generator_unordered", batch_size=1,
                    pre_dispatch="2*n_jobs")
-    yield from par(delayed(run_point)(*t) for t in tasks)
+    yield from par(delayed(func)(*t) for t in tasks)
 
 
 def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,
@@ -194,13 +201,17 @@ _BACKEND_FUNCS = {"serial": _serial, "joblib": _joblib, "dask": _dask}
 
 # ----------------------------------------------------------------------------- table io
 def format_value(v: Any) -> str:
-    """Deterministic text of a table cell (floats by ``repr``, complex as ``re+imj``)."""
+    """Deterministic text of a table cell.
+
+    ``true`` / ``false`` for booleans, an empty cell for NaN and None (the project's CSV
+    convention), floats by ``repr``, complex as ``re+imj``, lists as JSON.
+    """
     if v is None:
         return ""
     if isinstance(v, bool):
-        return "True" if v else "False"
+        return "true" if v else "false"
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else repr(v + 0.0)
+        return "" if math.isnan(v) else repr(v + 0.0)
     if isinstance(v, complex):
         return f"{format_value(v.real)}{'+' if v.imag >= 0 else '-'}" \
                f"{format_value(abs(v.imag))}j"
@@ -249,6 +260,35 @@ def read_table(path: str | Path) -> tuple[list[str], list[dict[str, str]]]:
     return header, out
 
 
+#: Cells of tables written before the ``true`` / ``false`` / empty-NaN convention.
+_LEGACY_CELLS = {"True": "true", "False": "false", "nan": ""}
+#: Columns that stay text in :func:`load_results` (never parsed as numbers or booleans).
+TEXT_COLUMNS = ("run_id", "status", "trip_cause", "outcome", "error")
+
+
+def normalise_cell(cell: str) -> str:
+    """Map a cell of an older table (``True``, ``False``, ``nan``) to the current convention."""
+    return _LEGACY_CELLS.get(cell, cell)
+
+
+def _parse_column(s):
+    """Typed column from text cells: booleans, numbers (empty = NaN), else the text."""
+    import numpy as np
+    import pandas as pd
+
+    filled = s[s != ""]
+    if filled.empty:
+        return s.replace("", np.nan).astype(float)
+    vals = set(filled.unique())
+    if vals <= {"true", "false", "True", "False"}:
+        b = s.map({"true": True, "false": False, "True": True, "False": False})
+        return b.astype(bool) if len(filled) == len(s) else b.astype("boolean")
+    try:
+        return pd.to_numeric(s.replace({"": np.nan, "nan": np.nan}))
+    except (ValueError, TypeError):
+        return s
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -264,7 +304,12 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def load_results(out_dir: str | Path):
-    """Load a sweep table as a :class:`pandas.DataFrame` (numbers parsed, sorted by index).
+    """Load a sweep table as a :class:`pandas.DataFrame` (typed, sorted by index).
+
+    ``true`` / ``false`` columns become ``bool`` (the nullable ``boolean`` dtype if failed runs
+    left cells empty), numeric columns numbers with NaN for empty cells; :data:`TEXT_COLUMNS`
+    and any other non-numeric column stay text (empty cells as ``""``). Tables written before
+    that convention (``True`` / ``False`` / ``nan``) load the same way.
 
     Parameters
     ----------
@@ -280,13 +325,10 @@ def load_results(out_dir: str | Path):
     p = Path(out_dir)
     if p.is_dir():
         p = p / TABLE_NAME
-    df = pd.read_csv(p, keep_default_na=False, na_values=["nan"], dtype={"run_id": str,
-                                                                         "error": str})
+    df = pd.read_csv(p, dtype=str, keep_default_na=False)
     for col in df.columns:
-        if df[col].dtype == object:
-            s = df[col]
-            if set(s.unique()) <= {"True", "False"}:
-                df[col] = s == "True"
+        if col not in TEXT_COLUMNS:
+            df[col] = _parse_column(df[col])
     return df.sort_values("index", kind="stable").reset_index(drop=True)
 
 
@@ -329,7 +371,7 @@ def run_sweep(
     client: Any = None,
     scheduler: str | None = None,
     resume: bool = False,
-    progress: bool = True,
+    progress: bool | None = None,
     on_result: Callable[[dict, int], None] | None = None,
 ) -> SweepResult:
     """Run every point of a study and stream the results to ``out_dir``.
@@ -352,8 +394,10 @@ def run_sweep(
     resume : bool
         Keep the rows of an existing table and run only the missing run ids. Without it an
         existing table is an error (nothing is overwritten).
-    progress : bool
-        Show a tqdm bar (finished/total, failures, ETA).
+    progress : bool or None
+        Show a tqdm bar on stderr (finished/total, failures, ETA). ``None`` (default): only
+        when stderr is a terminal (as ``mmcsim run``); ``True`` forces it (e.g. in a notebook),
+        ``False`` turns it off.
     on_result : callable, optional
         ``on_result(row, n_done)`` after each row is on disk (a test hook: raising here
         interrupts the sweep exactly as a crash would).
@@ -394,6 +438,7 @@ def run_sweep(
         valid = {p.run_id for p in points}
         for r in rows:
             if r["run_id"] in valid:
+                r = {k: normalise_cell(v) for k, v in r.items()}
                 for p in by_id[r["run_id"]]:
                     done[p.index] = {**r, "index": str(p.index),
                                      **{k: format_value(v) for k, v in p.values.items()}}
@@ -410,11 +455,13 @@ def run_sweep(
     n_skipped = len(points) - sum(len(by_id[r]) for r in pending_ids)
 
     bar = None
+    if progress is None:
+        progress = _stderr_is_tty()
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(points), initial=n_skipped, unit="run", desc=study.name,
-                   dynamic_ncols=True)
+                   dynamic_ncols=True, file=sys.stderr)
     n_failed = sum(1 for r in done.values() if r.get("outcome") == "error")
     n_run = 0
     new_timing = not timing.exists()
@@ -436,8 +483,9 @@ def run_sweep(
                     done[p.index] = row
                     lines.append(_csv_line([row[c] for c in header]))
                 _fsync_append(fh, "".join(lines))
-                _fsync_append(th, _csv_line([res["run_id"], f"{res['wall_s']:.4f}",
-                                             res["worker"]]))
+                w = res["wall_s"]
+                _fsync_append(th, _csv_line([res["run_id"], "" if math.isnan(w) else
+                                             f"{w:.4f}", res["worker"]]))
                 n_run += 1
                 if res["outcome"] == "error":
                     n_failed += len(by_id[res["run_id"]])
@@ -455,6 +503,13 @@ def run_sweep(
     _write_sorted(table, header, done)
     return SweepResult(table, len(points), n_run, n_skipped, n_failed,
                        time.perf_counter() - t0, backend)
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced or closed stream
+        return False
 
 
 def _write_sorted(table: Path, header: list[str], done: dict[int, dict[str, str]]) -> None:

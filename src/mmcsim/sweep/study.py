@@ -439,11 +439,54 @@ def load_study(path: str | Path) -> Study:
         raise ValueError(f"{path}: {exc}") from exc
 
 
-#: Built-in map studies (``mmcsim map --preset NAME``): resolution -> (grid sizes).
+#: Built-in map studies (``mmcsim map --preset NAME``): resolution -> (grid sizes). The
+#: ``sequence`` ratios are ``num`` values 0-1.5 plus each method's exactly singular ratio
+#: (:func:`preset_ratios`).
 PRESETS = {
     "sequence": {"coarse": (7, 12), "fine": (31, 36)},
     "bollen": {"coarse": (6,), "fine": (21,)},
 }
+
+
+#: ``|U+|`` of the ``sequence`` preset (pu).
+PRESET_POS_MAG = 0.5
+
+
+def preset_ratios(num: int, base: Scenario, u_pos: float = PRESET_POS_MAG,
+                  stop: float = 1.5) -> list[float]:
+    """``neg_ratio`` values of the ``sequence`` preset: a linear grid plus the singular rings.
+
+    The linear grid ``0 .. stop`` (``num`` values) is completed with the ratios at which each
+    method's matrix is exactly singular in the preset's plane
+    (:func:`mmcsim.sweep.maps.singular_ratios`: 1 for Methods 0/1, 1.126 for Methods 2/3, 1.083
+    for Method 4 with the preset's ``|U+|`` and FRT current), so that the map samples every
+    ring instead of straddling it.
+
+    Parameters
+    ----------
+    num : int
+        Values of the linear grid.
+    base : Scenario
+        The preset's base scenario with its prescribed FRT current (``fault.i_s_pos``): gives
+        the impedances, the current limit and the current.
+    u_pos : float
+        ``|U+|`` (pu).
+    stop : float
+        Largest ratio.
+
+    Returns
+    -------
+    list of float
+        Sorted, distinct, rounded to 12 significant digits.
+    """
+    from mmcsim.sweep.maps import controller_current, singular_ratios
+
+    i_s = complex(controller_current(np.array([u_pos]), base.op.P, base.op.Q,
+                                     base.control.i_lim, base.fault.i_s_pos)[0])
+    sing = singular_ratios(u_pos, i_s, base.params.z_s_pu, base.params.z_arm_pu, r_max=stop)
+    vals = {_round(float(v)) for v in np.linspace(0.0, stop, num)}
+    vals |= {_round(r) for rs in sing.values() for r in rs}
+    return sorted(vals)
 
 
 def preset_study(name: str, resolution: str = "coarse",
@@ -456,10 +499,13 @@ def preset_study(name: str, resolution: str = "coarse",
         ``"sequence"``: methods x ``neg_ratio`` (0-1.5) x ``neg_angle_deg`` (0-360), with
         ``|U+| = 0.5`` pu and the paper's internal-singular FRT current ``I_s+ = 0.24 at
         87.75 deg / Z_eq`` (= 0.94 pu, active), so both the AC-grid and the internal singular
-        sags of types C and D lie in the plane. ``"bollen"``: methods x sag type C-G x V
-        (0-1) x symmetric phase a, b, c with the normal P/Q references.
+        sags of types C and D lie in the plane; the ratios include the exactly singular ones
+        of every method (1, 1.083, 1.126: :func:`preset_ratios`). ``"bollen"``: methods x
+        sag type C-G x V (0-1) x symmetric phase a, b, c with the normal P/Q references (the
+        only singular value of that plane, V = 0 for Methods 0/1, is a grid value).
     resolution : {"coarse", "fine"}
-        Grid size, see :data:`PRESETS` (``fine`` sequence: 5 x 31 x 36 = 5580 points).
+        Grid size, see :data:`PRESETS` (``coarse`` sequence: 5 x 9 x 12 = 540 points,
+        ``fine``: 5 x 33 x 36 = 5940).
     methods : tuple of int
         The reference methods.
 
@@ -482,10 +528,12 @@ def preset_study(name: str, resolution: str = "coarse",
     axes: dict[str, Any] = {"control.method": list(methods)}
     if name == "sequence":
         i_s = internal_singular("C").i_s_pos
-        axes["neg_ratio"] = {"start": 0.0, "stop": 1.5, "num": sizes[0]}
+        sc = scenario_from_dict({**base, "fault": {**base["fault"], "i_s_pos": [
+            _round(i_s.real), _round(i_s.imag)]}})
+        axes["neg_ratio"] = preset_ratios(sizes[0], sc)
         axes["neg_angle_deg"] = {"start": 0.0, "stop": 360.0, "num": sizes[1],
                                  "endpoint": False}
-        axes["pos_mag"] = [0.5]
+        axes["pos_mag"] = [PRESET_POS_MAG]
         axes["frt_current"] = [[_round(i_s.real), _round(i_s.imag)]]
         desc = "survival map over U-/U+, |U+| = 0.5 pu, paper's internal FRT current"
     else:
