@@ -60,9 +60,9 @@ def test_run_toml_file_and_signals(tmp_path, capsys):
     assert set(res.signals) == {"u_g", "E_ul_f"}
     assert res.config["control"]["method"] == 3 and res.config["name"] == "intC"
     assert load_scenario_file(out / "config.toml").signals == ("u_g", "E_ul_f")
-    # --method on the command line wins over the file
+    # --method on the command line wins over the file (--force: the folder is not empty)
     assert cli.main(["run", str(f), "--method", "0", "--out", str(out), "-q",
-                     "--no-figure"]) == 0
+                     "--no-figure", "--force"]) == 0
     assert Result.load(out / "result.nc").config["control"]["method"] == 0
 
 
@@ -79,6 +79,47 @@ def test_errors_are_one_line_with_code_2(tmp_path, capsys, args, needle):
     assert rc == 2
     assert err.startswith("mmcsim: error: ") and needle in err and "\n" not in err
     assert not (tmp_path / "x").exists()
+
+
+def test_run_refuses_a_non_empty_output_folder(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "result.nc").write_bytes(b"an earlier run")
+    rc = cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "\n" not in err
+    assert str(out) in err and "--force" in err and "--out" in err
+    assert (out / "result.nc").read_bytes() == b"an earlier run"  # untouched, nothing run
+    # the default folder is guarded too (a rerun of config.toml would land on the original)
+    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure",
+                     "--force"]) == 0
+    assert Result.load(out / "result.nc").status == "completed"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli.main(["run", "ac_C", *SHORT, "--out", str(empty), "-q", "--no-figure"]) == 0
+
+
+def test_rerun_of_config_toml_does_not_overwrite_the_original(run_dir, tmp_path,
+                                                               monkeypatch, capsys):
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    orig = tmp_path / "out" / "ac_C-m4-averaged"
+    shutil.copytree(run_dir, orig)
+    before = (orig / "result.nc").read_bytes()
+    rc = cli.main(["run", str(orig / "config.toml"), "--set", "fault.t_clear=0.25", "-q",
+                   "--no-figure"])
+    assert rc == 2 and "--force" in capsys.readouterr().err
+    assert (orig / "result.nc").read_bytes() == before
+
+
+def test_unrecorded_output_signal_names_the_file(tmp_path, capsys):
+    f = tmp_path / "sig.toml"
+    f.write_text('base = "ac_C"\n[sim]\nt_end = 0.05\nrec_dt = 5e-4\n[fault]\nt_start = 0.02\n'
+                 't_clear = 0.03\n[output]\nsignals = ["u_g", "nope"]\n')
+    assert cli.main(["run", str(f), "--out", str(tmp_path / "o"), "-q", "--no-figure"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmcsim: error: {f}: parameter 'output.signals'") and "nope" in err
 
 
 def test_bad_toml_file_names_key(tmp_path, capsys):
@@ -133,6 +174,33 @@ def test_plot(run_dir, tmp_path, capsys):
     assert cli.main(["plot", str(run_dir / "result.nc"), "--kind", "pie"]) == 2
 
 
+def test_plot_out_folder_for_several_figures(run_dir, tmp_path, capsys):
+    import shutil
+
+    nc = str(run_dir / "result.nc")
+    folder = tmp_path / "figs"
+    assert cli.main(["plot", nc, "--kind", "vertical,udiff0", "--out", str(folder)]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["udiff0.png", "vertical.png"]
+    assert not (run_dir / "vertical.png").exists()  # not silently written next to the result
+    # several results: names prefixed with the result's folder name
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(run_dir / "result.nc", other / "result.nc")
+    folder2 = tmp_path / "figs2"
+    assert cli.main(["plot", nc, str(other / "result.nc"), "--kind", "udiff0,compare",
+                     "--out", str(folder2)]) == 0
+    assert sorted(p.name for p in folder2.iterdir()) == [
+        "case_udiff0.png", "compare_horizontal.png", "compare_vertical.png",
+        "other_udiff0.png"]
+    # a file name for several figures is an error, not silently ignored
+    capsys.readouterr()
+    assert cli.main(["plot", nc, "--kind", "vertical,udiff0", "--out",
+                     str(tmp_path / "one.png")]) == 2
+    err = capsys.readouterr().err
+    assert "'--out'" in err and "folder" in err and "\n" not in err.strip()
+    assert not (tmp_path / "one.png").exists()
+
+
 def test_export_comtrade_and_csv(run_dir, tmp_path, capsys):
     comtrade = pytest.importorskip("comtrade")
     stem = tmp_path / "rec"
@@ -154,11 +222,50 @@ def test_export_comtrade_and_csv(run_dir, tmp_path, capsys):
                      "--out", str(tmp_path / "z")]) == 2
 
 
-@pytest.mark.parametrize("sub", ["run", "list", "plot", "export", "compare", "reproduce"])
+def test_export_out_folder_for_several_results(run_dir, tmp_path, capsys):
+    import shutil
+
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(run_dir / "result.nc", other / "result.nc")
+    ncs = [str(run_dir / "result.nc"), str(other / "result.nc")]
+    csv_dir = tmp_path / "csv"
+    assert cli.main(["export", *ncs, "--format", "csv", "--signals", "U0dc", "--out",
+                     str(csv_dir)]) == 0
+    assert sorted(p.name for p in csv_dir.iterdir()) == ["case_signals.csv",
+                                                         "other_signals.csv"]
+    assert not (run_dir / "signals.csv").exists()
+    ct_dir = tmp_path / "ct"
+    assert cli.main(["export", *ncs, "--format", "comtrade", "--signals", "u_g", "--out",
+                     str(ct_dir)]) == 0
+    names = {p.name for p in ct_dir.iterdir()}
+    assert {"case_ac_C.cfg", "case_ac_C.dat", "other_ac_C.cfg", "other_ac_C.dat"} <= names
+    assert all(n.startswith(("case_ac_C.", "other_ac_C.")) for n in names)
+    # one result into an existing folder: the default names inside it
+    assert cli.main(["export", ncs[0], "--format", "csv", "--signals", "U0dc", "--out",
+                     str(ct_dir)]) == 0
+    assert (ct_dir / "signals.csv").is_file()
+    capsys.readouterr()
+    assert cli.main(["export", *ncs, "--format", "csv", "--out",
+                     str(tmp_path / "s.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "'--out'" in err and "folder" in err
+    assert not (tmp_path / "s.csv").exists()
+
+
+SUBCOMMANDS = ["run", "list", "plot", "export", "compare", "reproduce", "sweep", "map"]
+
+
+@pytest.mark.parametrize("sub", SUBCOMMANDS)
 def test_help_shows_an_example(sub, capsys):
     assert cli.main([sub, "--help"]) == 0
     out = capsys.readouterr().out
     assert "example" in out and f"mmcsim {sub}" in out
+    assert "not available" not in capsys.readouterr().err
+
+
+def test_every_external_subcommand_is_checked():
+    assert {c[0] for c in cli.EXTERNAL_COMMANDS} <= set(SUBCOMMANDS)
 
 
 def test_top_level_help_and_version(capsys):

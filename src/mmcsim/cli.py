@@ -125,11 +125,13 @@ def _scenario_source(args: argparse.Namespace):
         d.setdefault(sec, {}).update(vals)
     sf = scenario_from_config(d, source=source)
     signals = sf.signals
+    origin = f"{source}: parameter 'output.signals'"
     if args.signals:
         from mmcsim.io.signals import parse_signal_specs
 
         signals = tuple(s.split(":")[0].split("[")[0] for s in parse_signal_specs(args.signals))
-    return sf.scenario, signals
+        origin = "parameter '--signals'"
+    return sf.scenario, signals, origin
 
 
 def _default_out(sc) -> Path:
@@ -142,8 +144,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from mmcsim.plots import save_figure
     from mmcsim.results import Result
 
-    sc, signals = _scenario_source(args)
+    sc, signals, origin = _scenario_source(args)
     out = Path(args.out) if args.out else _default_out(sc)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} is an existing file: choose another "
+                         "with --out")
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        raise ValueError(f"output folder {str(out)!r} exists and is not empty: pass --force "
+                         "to overwrite its files or --out to choose another folder")
     bar, cb = _progress_bar(sc.sim.t_end, args.quiet)
     t0 = time.perf_counter()
     try:
@@ -158,8 +166,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if signals:
         missing = sorted(set(signals) - set(ds.data_vars))
         if missing:
-            raise ValueError(f"parameter 'output.signals' contains {missing}: not recorded; "
-                             f"available are {sorted(ds.data_vars)}")
+            raise ValueError(f"{origin} contains {missing}: not recorded; available are "
+                             f"{sorted(ds.data_vars)}")
         keep = ds[list(signals)]
         keep.attrs = dict(ds.attrs)
     out.mkdir(parents=True, exist_ok=True)
@@ -212,6 +220,31 @@ def _cmd_list(args: argparse.Namespace) -> int:
 # --- plot -----------------------------------------------------------------------------------
 
 
+def _result_labels(paths: list[Path]) -> list[str]:
+    """Distinct file-name prefixes of several results: their folder names (or file stems)."""
+    labels = [p.resolve().parent.name or p.stem for p in paths]
+    if len(set(labels)) < len(labels):
+        labels = [p.stem if p.resolve().parent.name == "" else
+                  f"{p.resolve().parent.name}_{p.stem}" for p in paths]
+    if len(set(labels)) < len(labels):
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        raise ValueError(f"results {dup} would write the same file names into the --out "
+                         "folder: give them one at a time")
+    return labels
+
+
+def _out_folder(out: str, what: str) -> Path:
+    """``--out`` as a folder for several output files (checked; created when written)."""
+    o = Path(out)
+    if o.exists() and not o.is_dir():
+        raise ValueError(f"parameter '--out' = {out!r} is not allowed: {what}, so --out must "
+                         "be a folder, and this is an existing file")
+    if not o.exists() and o.suffix:
+        raise ValueError(f"parameter '--out' = {out!r} is not allowed: {what}, so --out must "
+                         "be a folder (without a file extension)")
+    return o  # created by the (atomic) writers
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     import matplotlib
 
@@ -224,8 +257,19 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         if k not in (*PLOT_KINDS, "compare"):
             raise ValueError(f"parameter '--kind' = {k!r} is not allowed: must be one of "
                              f"{[*PLOT_KINDS, 'compare']}")
-    results = [(Path(p), Result.load(p)) for p in args.results]
     fmt = args.format.lstrip(".")
+    single = [k for k in kinds if k != "compare"]
+    n_single = len(args.results) * len(single)
+    # --out is one file for exactly one figure (or the compare pair), a folder otherwise
+    folder = None
+    if args.out:
+        one_file = (n_single == 1 and "compare" not in kinds) or n_single == 0
+        if Path(args.out).is_dir() or not one_file:
+            what = (f"{len(args.results)} result(s) x kinds {kinds} make several figures"
+                    if not one_file else "it is a folder")
+            folder = _out_folder(args.out, what)
+    results = [(Path(p), Result.load(p)) for p in args.results]
+    labels_of = _result_labels([p for p, _ in results]) if folder and len(results) > 1 else None
     written = []
     if "compare" in kinds:
         labels = {}
@@ -237,7 +281,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
             labels[lab] = r
         for quantity in ("vertical", "horizontal"):
             h = plot_method_comparison(labels, quantity=quantity)
-            if args.out:
+            if folder is not None:
+                target = folder / f"compare_{quantity}.{fmt}"
+            elif args.out:
                 o = Path(args.out)
                 target = o if quantity == "vertical" else o.with_name(
                     f"{o.stem}_{quantity}{o.suffix or '.' + fmt}")
@@ -245,15 +291,16 @@ def _cmd_plot(args: argparse.Namespace) -> int:
                 target = results[0][0].parent / f"compare_{quantity}.{fmt}"
             save_figure(h.fig, target)
             written.append(target)
-    for p, r in results:
-        for k in kinds:
-            if k == "compare":
-                continue
+    for i, (p, r) in enumerate(results):
+        for k in single:
             try:
                 fig = r.plot(k)
             except KeyError as exc:
                 raise ValueError(f"{p}: cannot draw {k!r}: {exc.args[0]}") from None
-            if args.out and len(results) == 1 and len(kinds) == 1:
+            if folder is not None:
+                name = f"{labels_of[i]}_{k}" if labels_of else k
+                target = folder / f"{name}.{fmt}"
+            elif args.out:
                 target = Path(args.out)
             else:
                 target = p.parent / f"{k}.{fmt}"
@@ -271,6 +318,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from mmcsim.io.netcdf import load_result
 
     paths = [Path(p) for p in args.results]
+    many = len(paths) > 1 and not args.metrics
+    folder = None
+    if args.out and (many or Path(args.out).is_dir()):
+        folder = _out_folder(args.out, f"{len(paths)} results are exported" if many
+                             else "it is a folder")
+    labels = _result_labels(paths) if folder is not None and many else None
     if args.format == "comtrade":
         from mmcsim.io.comtrade import write_comtrade
 
@@ -278,10 +331,15 @@ def _cmd_export(args: argparse.Namespace) -> int:
             raise ValueError("parameter '--metrics' is not allowed with --format comtrade: "
                              "metric tables are CSV")
         data_format = "BINARY32" if args.binary32 else "BINARY" if args.binary else "ASCII"
-        for p in paths:
+        for i, p in enumerate(paths):
             ds = load_result(p)
             name = str(ds.attrs.get("scenario", p.stem)) or p.stem
-            stem = Path(args.out) if args.out and len(paths) == 1 else p.parent / name
+            if folder is not None:
+                stem = folder / (f"{labels[i]}_{name}" if labels else name)
+            elif args.out:
+                stem = Path(args.out)
+            else:
+                stem = p.parent / name
             cfg, dat = write_comtrade(ds, stem, signals=args.signals, rate=args.rate,
                                       rev=args.rev, data_format=data_format)
             print(cfg)
@@ -299,12 +357,20 @@ def _cmd_export(args: argparse.Namespace) -> int:
             rows.append({"file": str(p), "scenario": cfg.get("name", ""),
                          "method": cfg.get("control", {}).get("method", ""),
                          "model": cfg.get("sim", {}).get("model", ""), **r.metrics()})
-        target = Path(args.out) if args.out else paths[0].parent / "metrics_table.csv"
+        if folder is not None:
+            target = folder / "metrics_table.csv"
+        else:
+            target = Path(args.out) if args.out else paths[0].parent / "metrics_table.csv"
         print(write_metrics_csv(rows, target))
         return EXIT_OK
-    for p in paths:
+    for i, p in enumerate(paths):
         ds = load_result(p)
-        target = Path(args.out) if args.out and len(paths) == 1 else p.parent / "signals.csv"
+        if folder is not None:
+            target = folder / (f"{labels[i]}_signals.csv" if labels else "signals.csv")
+        elif args.out:
+            target = Path(args.out)
+        else:
+            target = p.parent / "signals.csv"
         print(write_signals_csv(ds, target, signals=args.signals, rate=args.rate))
     return EXIT_OK
 
@@ -394,12 +460,15 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         description="Simulate one scenario (a built-in name or a TOML scenario file). Writes "
                     "result.nc (netCDF), config.toml and config.json (the resolved "
                     "configuration), metrics.csv and summary.png into the output folder, each "
-                    "atomically. A tripped converter is a valid outcome (exit code 0).",
+                    "atomically; an existing non-empty output folder is refused unless --force "
+                    "is given. A tripped converter is a valid outcome (exit code 0).",
         epilog="examples:\n"
                f"  mmcsim run                       # {DEFAULT_CASE}, Method 4, averaged model\n"
                "  mmcsim run internal_D --method 2 --model submodule --out out/intD_m2\n"
                "  mmcsim run my_case.toml --quiet\n"
                "  mmcsim run ac_C --set sim.t_end=1.0 --set control.v_sm_max=1.3\n"
+               "  mmcsim run out/ac_C-m4-averaged/config.toml --set fault.t_clear=1.0 --out "
+               "out/ac_C_clear1\n"
                "\nexit codes: 0 done (also when the converter tripped), 1 the simulation hit a "
                "numerical/physical bound, 2 bad input",
         formatter_class=_Formatter,
@@ -422,7 +491,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     pr.add_argument("--signals", default=None,
                     help="keep only these signals in result.nc, e.g. u_g,i_s,E_ul_f,U0dc")
     pr.add_argument("--out", default=None,
-                    help="output folder (default out/<scenario>-m<method>-<model>)")
+                    help="output folder (default out/<scenario>-m<method>-<model>); an "
+                         "existing non-empty folder needs --force")
+    pr.add_argument("--force", action="store_true",
+                    help="write into an existing non-empty output folder (replaces its files)")
     pr.add_argument("--no-figure", action="store_true", help="skip summary.png")
     pr.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     pr.set_defaults(func=_cmd_run)
@@ -452,7 +524,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     pp.add_argument("results", nargs="+", help="result.nc file(s)")
     pp.add_argument("--kind", default="summary",
                     help="comma-separated plot kinds (mmcsim list plots); default summary")
-    pp.add_argument("--out", default=None, help="output file (one result and one kind)")
+    pp.add_argument("--out", default=None,
+                    help="output file for one figure (one result and one kind, or the compare "
+                         "pair); a folder for several, where figures are named <kind>.<format> "
+                         "(<result folder>_<kind>.<format> for several results)")
     pp.add_argument("--format", default="png", help="file format: png, pdf, svg (default png)")
     pp.set_defaults(func=_cmd_plot)
 
@@ -485,7 +560,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     pe.add_argument("--metrics", action="store_true",
                     help="CSV of the metric table of the given results instead of signals")
     pe.add_argument("--out", default=None,
-                    help="output file or COMTRADE stem (default: next to the result)")
+                    help="output file or COMTRADE stem for one result (default: next to the "
+                         "result); a folder for several results, whose files are prefixed "
+                         "with their result's folder name")
     pe.set_defaults(func=_cmd_export)
 
     # compare
