@@ -204,6 +204,28 @@ def test_toml_round_trip_of_resolved_config(tmp_path):
     assert json.loads(pj.read_text())["control"]["method"] == 2
 
 
+def test_toml_writes_none_fields_and_reads_them_back(tmp_path):
+    sc = paper_scenario("ac_C", method=1, model="submodule")
+    assert sc.sim.balancing_period is None and sc.sim.i_abort is None
+    text = scenario_toml(sc)
+    for key in ("balancing_period", "i_abort", "i_s_pos", "internal_factor"):
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"# {key} = none"))
+        assert "default" in line
+    sim = text.split("[sim]")[1].split("[")[0]
+    assert "# balancing_period = none" in sim and "# i_abort = none" in sim
+    assert loads_scenario(text).scenario == sc
+    pt, pj = write_config(sc, tmp_path)
+    assert load_scenario_file(pt).scenario == sc
+    assert json.loads(pj.read_text())["sim"]["balancing_period"] is None
+    # set values are written as values and read back too
+    sc2 = sc.with_(sim={"balancing_period": 2e-4, "i_abort": 5e4},
+                   fault={"kind": "internal_singular", "internal_factor": 0.2 + 0.1j})
+    text2 = scenario_toml(sc2)
+    assert "balancing_period = 0.0002" in text2 and "i_abort = 50000.0" in text2
+    assert "internal_factor = [0.2, 0.1]" in text2
+    assert loads_scenario(text2).scenario == sc2
+
+
 def test_toml_base_method_model_and_overrides():
     text = """
 base = "ac_D"
@@ -238,6 +260,8 @@ signals = ["u_g", "E_ul_f"]
     ("model = 'fast'", ["'model'", "'fast'", "averaged"]),
     ("[fault]\nkind = 'bollen'\nV = 2.0", ["'fault.V'", "2.0", "[0, 1]"]),
     ("[output]\nsignal = ['u_g']", ["'signal'", "[output]"]),
+    ("[output]\nsignals = [1]", ["'output.signals'", "[1]", "list of signal names"]),
+    ("output = 3", ["'output'", "table"]),
     ("method = 2\n[control]\nmethod = 3", ["'method'", "contradicts"]),
     ("[sim\nt_end = 1", ["not valid TOML"]),
 ])
@@ -253,7 +277,9 @@ def test_toml_errors_name_the_key(text, needles):
 def test_dumps_toml_plain_types():
     d = {"a": 1, "b": 2.5, "c": True, "s": 'q"uote\\n', "l": [1.0, 2.0], "inf": math.inf,
          "none": None, "t": {"x": 1e-5, "y": "z", "u": {"k": [True, False]}}}
-    back = tomllib.loads(dumps_toml(d, header="hello"))
+    text = dumps_toml(d, header="hello", comments={"none": "TOML has no null"})
+    assert "# none = none  (TOML has no null)" in text.splitlines()
+    back = tomllib.loads(text)
     d.pop("none")
     assert back == d
 

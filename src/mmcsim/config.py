@@ -123,7 +123,8 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
     model = d.pop("model", None)
     output = d.pop("output", {}) or {}
     if not isinstance(output, Mapping):
-        raise ValueError(f"{source}: 'output' must be a table, got {output!r}")
+        raise ValueError(f"{source}: parameter 'output' = {output!r} is not allowed: must be a "
+                         "table ([output])")
     bad = sorted(set(output) - set(OUTPUT_KEYS))
     if bad:
         raise ValueError(f"{source}: unknown key(s) {bad} in section [output]: allowed are "
@@ -244,14 +245,19 @@ def _value(v: Any) -> str:
     raise TypeError(f"cannot write {type(v).__name__} value {v!r} as TOML")
 
 
-def dumps_toml(d: Mapping[str, Any], header: str | None = None) -> str:
+def dumps_toml(d: Mapping[str, Any], header: str | None = None,
+               comments: Mapping[str, str] | None = None) -> str:
     """Serialise a dictionary of plain types as TOML.
 
     Parameters
     ----------
     d : mapping
         Values: str, int, float (nan/inf allowed), bool, lists of those, nested mappings
-        (written as tables). ``None`` values are omitted (TOML has no null).
+        (written as tables). TOML has no null: a ``None`` value is written as the comment
+        line ``# key = none``, i.e. the key is absent when read back.
+    comments : mapping of str to str, optional
+        Text appended to the ``# key = none`` line of a None value, by dotted key
+        (``"sim.balancing_period"``).
     header : str, optional
         Comment lines put at the top.
 
@@ -264,14 +270,18 @@ def dumps_toml(d: Mapping[str, Any], header: str | None = None) -> str:
         lines += [f"# {h}".rstrip() for h in header.splitlines()]
 
     def table(prefix: str, m: Mapping[str, Any]) -> None:
-        scal = [(k, v) for k, v in m.items() if v is not None and not isinstance(v, Mapping)]
+        scal = [(k, v) for k, v in m.items() if not isinstance(v, Mapping)]
         subs = [(k, v) for k, v in m.items() if isinstance(v, Mapping)]
         if prefix and (scal or not subs):
             if lines:
                 lines.append("")
             lines.append(f"[{prefix}]")
         for k, v in scal:
-            lines.append(f"{_key(k)} = {_value(v)}")
+            if v is None:
+                note = (comments or {}).get(f"{prefix}.{k}" if prefix else k)
+                lines.append(f"# {_key(k)} = none" + (f"  ({note})" if note else ""))
+            else:
+                lines.append(f"{_key(k)} = {_value(v)}")
         for k, v in subs:
             table(f"{prefix}.{_key(k)}" if prefix else _key(k), v)
 
@@ -279,16 +289,49 @@ def dumps_toml(d: Mapping[str, Any], header: str | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def scenario_toml(sc: Scenario, signals: tuple[str, ...] | None = None) -> str:
-    """Return the resolved configuration as TOML (loadable by :func:`loads_scenario`)."""
-    from mmcsim import __version__
+#: What a None value of a scenario field means, written next to it in ``config.toml``.
+NONE_MEANINGS = {
+    "sim.balancing_period": "TOML has no null: left out = the default, sorting every T_s",
+    "sim.i_abort": "TOML has no null: left out = the default, 20 pu peak arm current",
+    "fault.i_s_pos": "TOML has no null: left out = the default, the normal P/Q references",
+    "fault.internal_factor": "TOML has no null: left out = the default, the paper's "
+                             "Z_eq I_s+ = 0.24 pu at 87.75 deg",
+}
+
+
+def _resolved_dict(sc: Scenario, signals: tuple[str, ...] | None = None) -> dict:
+    """``sc.to_dict()`` with every field, None ones included (``to_dict`` omits them)."""
+    import dataclasses
 
     d = sc.to_dict()
+    for sec in SECTIONS:
+        obj = getattr(sc, sec)
+        sub = d.setdefault(sec, {})
+        for f in dataclasses.fields(obj):
+            if getattr(obj, f.name) is None:
+                if f.default is not None:  # an absent key would read back as the default
+                    raise TypeError(f"cannot write '{sec}.{f.name}' = None as TOML: its "
+                                    f"default is {f.default!r}, not None")
+                sub[f.name] = None
+        d[sec] = {f.name: sub[f.name] for f in dataclasses.fields(obj) if f.name in sub}
     if signals:
         d["output"] = {"signals": list(signals)}
+    return d
+
+
+def scenario_toml(sc: Scenario, signals: tuple[str, ...] | None = None) -> str:
+    """Return the resolved configuration as TOML (loadable by :func:`loads_scenario`).
+
+    Every field is written; fields whose value is None (TOML has no null) as a comment line
+    ``# key = none (...)``. The file has no ``base``, so an absent key takes the field's
+    default, which is None for every field that can be None: reading the file back gives
+    the same scenario.
+    """
+    from mmcsim import __version__
+
     head = (f"Resolved configuration written by mmcsim {__version__}.\n"
             "Every value is explicit; run it again with:  mmcsim run <this file>")
-    return dumps_toml(d, header=head)
+    return dumps_toml(_resolved_dict(sc, signals), header=head, comments=NONE_MEANINGS)
 
 
 def write_config(sc: Scenario, folder: str | os.PathLike,
@@ -307,9 +350,7 @@ def write_config(sc: Scenario, folder: str | os.PathLike,
     from mmcsim.io._atomic import write_text_atomic
 
     folder = Path(folder)
-    d = sc.to_dict()
-    if signals:
-        d["output"] = {"signals": list(signals)}
+    d = _resolved_dict(sc, signals)  # None values as JSON null
     p_toml = write_text_atomic(folder / "config.toml", scenario_toml(sc, signals))
     p_json = write_text_atomic(folder / "config.json", json.dumps(d, indent=2) + "\n")
     return p_toml, p_json
