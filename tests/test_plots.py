@@ -91,17 +91,66 @@ def test_plot_into_given_axes(res):
 
 
 def test_per_unit_scaling_of_grid_current(res):
-    h = plots.plot_grid_current(res)
+    h = plots.plot_grid_current(res, tlim=None)  # None: the whole run
     y = h.lines["$i_{s,a}$"].get_ydata()
     p = res.params
     np.testing.assert_allclose(y, res["i_s"].sel(phase="a").values / (np.sqrt(2) * p.I_base))
     assert 0.8 < np.max(np.abs(y)) < 1.2  # rated current at the rated point
 
 
+@pytest.mark.parametrize("func", ["plot_grid_voltage", "plot_grid_current",
+                                  "plot_arm_currents", "plot_arm_voltages"])
+def test_waveforms_are_zoomed_around_the_fault_by_default(res, func):
+    h = getattr(plots, func)(res)
+    lo, hi = h.ax.get_xlim()
+    assert lo == pytest.approx(0.1 - 0.04) and hi == pytest.approx(0.2)
+    x = next(iter(h.lines.values())).get_xdata()
+    assert x.min() >= 0.06 - 1e-3 and x.max() <= 0.2 + 1e-3
+    full = getattr(plots, func)(res, tlim=None)
+    assert full.ax.get_xlim() == pytest.approx((0.0, float(res.time[-1])), abs=1e-3)
+    with pytest.raises(ValueError, match="'tlim'"):
+        getattr(plots, func)(res, tlim="wide")
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def _check_layout(fig):
+    """No legend covers a title or another axes; the suptitle fits in the figure."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    fw = fig.bbox.width
+    axes = fig.axes
+    for ax in axes:
+        leg = ax.get_legend()
+        if leg is None:
+            continue
+        lb = leg.get_window_extent(r)
+        for other in axes:
+            for t in (other.title, other._left_title, other._right_title):
+                if t.get_text():
+                    assert not _overlap(lb, t.get_window_extent(r)), (ax.get_title(),
+                                                                      t.get_text())
+            if other is not ax:
+                assert not _overlap(lb, other.get_window_extent(r)), ax.get_title()
+    st = fig._suptitle
+    if st is not None:
+        bb = st.get_window_extent(r)
+        assert bb.x0 >= 0 and bb.x1 <= fw + 1, (bb, fw)
+        for ax in axes:
+            assert not _overlap(bb, ax.get_tightbbox(r)), ax.get_title()
+
+
 def test_summary_and_result_plot_kinds(res):
     fig = res.plot("summary")
-    assert isinstance(fig, Figure) and len(fig.axes) == 6
+    assert isinstance(fig, Figure) and len(fig.axes) == 7
     assert "ac_C" in fig._suptitle.get_text()
+    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    assert "Arm currents" in titles
+    arm = fig.axes[titles.index("Arm currents")]
+    assert arm.get_xlim() == pytest.approx((0.06, 0.2))  # zoomed around the inception
+    _check_layout(fig)
     for ax in fig.axes:
         assert any(isinstance(p, matplotlib.patches.Polygon | matplotlib.patches.Rectangle)
                    for p in ax.patches), ax.get_title()
@@ -117,7 +166,25 @@ def test_trip_is_marked():
     h = plots.plot_energies(r)
     trip = [ln for ln in h.ax.get_lines() if ln.get_label().startswith("trip")]
     assert trip and trip[0].get_xdata()[0] == pytest.approx(r.stop_time)
-    assert "TRIPPED" in r.plot("summary")._suptitle.get_text()
+    fig = r.plot("summary")
+    assert "TRIPPED" in fig._suptitle.get_text()
+    _check_layout(fig)
+    # the waveform panels show the trip (it is later than 0.1 s after the inception here
+    # or inside that window: either way the trip time is in view)
+    arm = fig.axes[[ax.get_title(loc="left") for ax in fig.axes].index("Arm currents")]
+    lo, hi = arm.get_xlim()
+    assert lo <= r.stop_time <= hi + 1e-9
+
+
+def test_long_suptitle_is_wrapped(res):
+    fig = plots.energies_figure(res, title="a very long figure title - " * 12)
+    assert fig._suptitle.get_text().count("\n") >= 2
+    _check_layout(fig)
+
+
+@pytest.mark.parametrize("kind", [k for k in PLOT_KINDS if k != "summary"])
+def test_single_figures_keep_legends_off_titles(res, kind):
+    _check_layout(res.plot(kind))
 
 
 def test_method_comparison(res):

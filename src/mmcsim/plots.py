@@ -96,9 +96,13 @@ def _axes(ax, figsize=(6.4, 3.2)):
 
 def _style_axes(ax) -> None:
     """Apply the house style to axes created outside :func:`house_style`."""
+    from matplotlib.ticker import MaxNLocator
+
     ax.grid(True, alpha=STYLE["grid.alpha"], linewidth=STYLE["grid.linewidth"])
     for side in ("top", "right"):
         ax.spines[side].set_visible(False)
+    # at most ~7 time ticks: labels such as 0.165 never run into each other on narrow panels
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
 
 
 def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault", mark_trip: bool = True):
@@ -116,13 +120,16 @@ def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault", mark_trip: bo
         patch = ax.axvspan(win[0], win[1], color=FAULT_COLOR, alpha=0.28, lw=0, zorder=0,
                            label=label)
     if mark_trip and int(ds.attrs.get("tripped", 0)):
+        import textwrap
+
         t = float(ds.attrs.get("stop_time_s", np.nan))
+        cause = str(ds.attrs.get("trip_cause", "")).strip()
         ax.axvline(t, color=TRIP_COLOR, ls=":", lw=1.2, zorder=3,
-                   label=f"trip: {ds.attrs.get('trip_cause', '')}")
+                   label=textwrap.fill(f"trip: {cause}" if cause else "trip", 20))
     return patch
 
 
-def _finish(fig, ax, ds, lines, title, ylabel, tlim, legend=True, ncol=3,
+def _finish(fig, ax, ds, lines, title, ylabel, tlim, legend=True, ncol=1,
             inside=False, mark_trip=True) -> PlotHandles:
     patch = shade_fault(ax, ds, mark_trip=mark_trip)
     ax.set_xlabel("time [s]")
@@ -140,17 +147,40 @@ def _finish(fig, ax, ds, lines, title, ylabel, tlim, legend=True, ncol=3,
         ax.legend(loc="best", ncol=ncol, fontsize=STYLE["legend.fontsize"], frameon=True,
                   framealpha=0.85, edgecolor="none")
     elif legend and lines:
-        _legend(ax, max(ncol, len(ax.get_legend_handles_labels()[0])))
+        _legend(ax, ncol)
     return PlotHandles(fig, ax, lines, patch)
 
 
-def _legend(ax, ncol: int = 3):
-    """Legend above the axes, right-aligned (the title sits on the left)."""
+def _legend(ax, ncol: int = 1):
+    """Legend outside the axes on the right, top-aligned.
+
+    It never covers the title (top left) or the data; a constrained-layout figure reserves
+    its width. ``ncol`` columns (2 for the six arms: upper arms, then lower arms).
+    """
     h, lab = ax.get_legend_handles_labels()
     ncol = max(1, min(ncol, len(h)))
-    return ax.legend(h, lab, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=ncol,
-                     fontsize=STYLE["legend.fontsize"] - 0.5, frameon=False, borderaxespad=0.1,
-                     handlelength=1.6, columnspacing=0.9, handletextpad=0.4)
+    if ncol == 2:
+        # column-major fill: data lines split in halves (ua ub uc | la lb lc), the extras
+        # (fault, trip) below them, so each column keeps its own kind of entry
+        n_data = len([x for x in lab if x != "fault" and not x.startswith("trip")])
+        half = (n_data + 1) // 2
+        pairs = list(zip(h, lab, strict=True))
+        data, extra = pairs[:n_data], pairs[n_data:]
+        order = data[:half] + extra[0::2] + data[half:] + extra[1::2]
+        h, lab = [x[0] for x in order], [x[1] for x in order]
+    return ax.legend(h, lab, loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=ncol,
+                     fontsize=STYLE["legend.fontsize"] - 0.5, frameon=False, borderaxespad=0.0,
+                     handlelength=1.6, columnspacing=0.9, handletextpad=0.4, labelspacing=0.35)
+
+
+def _auto_tlim(ds: xr.Dataset, tlim):
+    """``tlim="auto"``: the window around the fault (or trip) of :func:`_zoom`."""
+    if isinstance(tlim, str):
+        if tlim != "auto":
+            raise ValueError(f"parameter 'tlim' = {tlim!r} is not allowed: must be 'auto', "
+                             "None (the whole run) or (t0, t1) in s")
+        return _zoom(ds)
+    return tlim
 
 
 def _mask(t: np.ndarray, tlim) -> np.ndarray:
@@ -187,9 +217,14 @@ def _arm_lines(ax, ds, name, scale, tlim) -> dict:
     return lines
 
 
-def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
-    """Grid phase voltages u_g in pu of the peak rated phase voltage."""
+def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+    """Grid phase voltages u_g in pu of the peak rated phase voltage.
+
+    ``tlim``: (t0, t1) in s, None for the whole run, or ``"auto"`` (default): a window around
+    the fault inception, or the trip (these 50 Hz waveforms are unreadable over seconds).
+    """
     ds = _ds(ds)
+    tlim = _auto_tlim(ds, tlim)
     p = params_of(ds)
     fig, ax = _axes(ax)
     base = math.sqrt(2.0) * p.U_base
@@ -198,9 +233,10 @@ def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandle
                    f"$u_g$ [pu of {base / 1e3:.0f} kV]", tlim)
 
 
-def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
-    """Grid currents i_s in pu of the rated peak current."""
+def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+    """Grid currents i_s in pu of the rated peak current (``tlim`` as in plot_grid_voltage)."""
     ds = _ds(ds)
+    tlim = _auto_tlim(ds, tlim)
     p = params_of(ds)
     fig, ax = _axes(ax)
     base = math.sqrt(2.0) * p.I_base
@@ -209,21 +245,29 @@ def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandle
                    f"$i_s$ [pu of {base / 1e3:.2f} kA]", tlim)
 
 
-def plot_arm_currents(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
-    """Arm currents (upper solid, lower dashed) in pu of the rated peak grid current."""
+def plot_arm_currents(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+    """Arm currents (upper solid, lower dashed) in pu of the rated peak grid current.
+
+    ``tlim`` as in :func:`plot_grid_voltage` (default: zoomed around the fault or trip).
+    """
     ds = _ds(ds)
+    tlim = _auto_tlim(ds, tlim)
     p = params_of(ds)
     fig, ax = _axes(ax)
     base = math.sqrt(2.0) * p.I_base
     lines = _arm_lines(ax, ds, "i_arm", base, tlim)
     return _finish(fig, ax, ds, lines, "Arm currents",
-                   f"$i_{{arm}}$ [pu of {base / 1e3:.2f} kA]", tlim, ncol=6)
+                   f"$i_{{arm}}$ [pu of {base / 1e3:.2f} kA]", tlim, ncol=2)
 
 
-def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim=None,
+def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim="auto",
                       which: str = "u_arm") -> PlotHandles:
-    """Plot inserted arm voltages (``which="u_arm"``) or capacitor sums (``"v_sum"``), pu U_dc."""
+    """Plot inserted arm voltages (``which="u_arm"``) or capacitor sums (``"v_sum"``), pu U_dc.
+
+    ``tlim`` as in :func:`plot_grid_voltage` (default: zoomed around the fault or trip).
+    """
     ds = _ds(ds)
+    tlim = _auto_tlim(ds, tlim)
     if which not in ("u_arm", "v_sum"):
         raise ValueError(f"parameter 'which' = {which!r} is not allowed: must be 'u_arm' or "
                          "'v_sum'")
@@ -233,7 +277,7 @@ def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim=None,
     title = "Inserted arm voltages" if which == "u_arm" else "Arm capacitor voltage sums"
     sym = "$u_{arm}$" if which == "u_arm" else r"$v_{C\Sigma}$"
     return _finish(fig, ax, ds, lines, title, f"{sym} [pu of {p.U_dc / 1e3:.0f} kV]", tlim,
-                   ncol=6)
+                   ncol=2)
 
 
 def plot_energies(ds: xr.Dataset | Result, ax=None, kind: str = "vertical",
@@ -295,8 +339,7 @@ def plot_udiff0(ds: xr.Dataset | Result, ax=None, tlim=None) -> PlotHandles:
     (ln,) = ax.plot(t[m], ds["U0dc"].values[m] / 1e3, color="#111111", zorder=4,
                     label=r"$U_{diff}^{0DC}$")
     lines[r"$U_{diff}^{0DC}$"] = ln
-    return _finish(fig, ax, ds, lines, r"$U_{diff}^{0DC}$", r"$U_{diff}^{0DC}$ [kV]", tlim,
-                   ncol=2)
+    return _finish(fig, ax, ds, lines, r"$U_{diff}^{0DC}$", r"$U_{diff}^{0DC}$ [kV]", tlim)
 
 
 def _cycle_min(t: np.ndarray, y: np.ndarray, period: float) -> np.ndarray:
@@ -355,7 +398,7 @@ def plot_sm_spread(ds: xr.Dataset | Result, ax=None, tlim=None,
                             xytext=(0, 2),
                             textcoords="offset points", fontsize=7, color=TRIP_COLOR)
         return _finish(fig, ax, ds, lines, "Submodule voltages",
-                       f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim, ncol=4)
+                       f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim)
     for k, arm in enumerate(ds["arm"].values):
         arm = str(arm)
         col = PHASE_COLORS.get(arm[1])
@@ -369,7 +412,7 @@ def plot_sm_spread(ds: xr.Dataset | Result, ax=None, tlim=None,
         if ctrl.get(key) is not None:
             ax.axhline(float(ctrl[key]), color=TRIP_COLOR, lw=0.8, ls="-.", alpha=0.7)
     return _finish(fig, ax, ds, lines, "Submodule voltages per arm",
-                   f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim, ncol=6)
+                   f"$v_{{SM}}$ [pu of $U_{{dc}}/N$ = {base / 1e3:.2f} kV]", tlim, ncol=2)
 
 
 def _control(ds: xr.Dataset) -> dict:
@@ -465,18 +508,32 @@ def plot_method_comparison(
 
 
 def _zoom(ds: xr.Dataset, before: float = 0.04, after: float = 0.1):
+    """Time window for 50 Hz waveforms: around the fault inception, or the trip.
+
+    ``before`` s before and ``after`` s after the inception; a trip later than that window is
+    shown instead in the ``before + after`` s up to it (plus 20 ms). Without a fault: the
+    first ``after`` s.
+    """
     win = fault_window(ds)
     t = ds["time"].values
-    if win is None or t.size < 2:
-        return None if t.size < 2 else (float(t[0]), min(float(t[-1]), float(t[0]) + 0.1))
-    return (max(float(t[0]), win[0] - before), min(float(t[-1]), win[0] + after))
+    if t.size < 2:
+        return None
+    t0, t1 = float(t[0]), float(t[-1])
+    if int(ds.attrs.get("tripped", 0)):
+        ts = float(ds.attrs.get("stop_time_s", t1))
+        if win is None or ts > win[0] + after:
+            return (max(t0, ts - before - after), min(t1, ts + 0.02))
+    if win is None:
+        return (t0, min(t1, t0 + after))
+    return (max(t0, win[0] - before), min(t1, win[0] + after))
 
 
 def summary_figure(ds: xr.Dataset | Result, title: str | None = None):
-    """Draw the six-panel overview of a run.
+    """Draw the seven-panel overview of a run.
 
-    Grid voltage and current around the fault inception; vertical and horizontal energies,
-    U_diff^0DC and submodule voltages over the whole run.
+    Grid voltage and current and (full width) the arm currents around the fault inception or
+    the trip; vertical and horizontal energies, U_diff^0DC and submodule voltages over the
+    whole run.
 
     Returns
     -------
@@ -486,15 +543,21 @@ def summary_figure(ds: xr.Dataset | Result, title: str | None = None):
 
     ds = _ds(ds)
     with house_style():
-        fig, axs = plt.subplots(3, 2, figsize=(10, 8.2), layout="constrained")
+        fig = plt.figure(figsize=(11, 11.5), layout="constrained")
+        gs = fig.add_gridspec(4, 2)
+        axs = [fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1]),
+               fig.add_subplot(gs[1, :]),
+               fig.add_subplot(gs[2, 0]), fig.add_subplot(gs[2, 1]),
+               fig.add_subplot(gs[3, 0]), fig.add_subplot(gs[3, 1])]
     z = _zoom(ds)
-    plot_grid_voltage(ds, ax=axs[0, 0], tlim=z)
-    plot_grid_current(ds, ax=axs[0, 1], tlim=z)
-    plot_energies(ds, ax=axs[1, 0], kind="vertical")
-    plot_energies(ds, ax=axs[1, 1], kind="horizontal")
-    plot_udiff0(ds, ax=axs[2, 0])
-    plot_sm_spread(ds, ax=axs[2, 1])
-    fig.suptitle(title or _title(ds), fontsize=11, fontweight="bold", x=0.01, ha="left")
+    plot_grid_voltage(ds, ax=axs[0], tlim=z)
+    plot_grid_current(ds, ax=axs[1], tlim=z)
+    plot_arm_currents(ds, ax=axs[2], tlim=z)
+    plot_energies(ds, ax=axs[3], kind="vertical")
+    plot_energies(ds, ax=axs[4], kind="horizontal")
+    plot_udiff0(ds, ax=axs[5])
+    plot_sm_spread(ds, ax=axs[6])
+    _suptitle(fig, title or _title(ds))
     return fig
 
 
@@ -504,15 +567,37 @@ def energies_figure(ds: xr.Dataset | Result, title: str | None = None):
 
     ds = _ds(ds)
     with house_style():
-        fig, axs = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True, layout="constrained")
+        fig, axs = plt.subplots(2, 1, figsize=(7, 5.6), sharex=True, layout="constrained")
     plot_energies(ds, ax=axs[0], kind="vertical")
     plot_energies(ds, ax=axs[1], kind="horizontal")
     axs[0].set_xlabel("")
-    fig.suptitle(title or _title(ds), fontsize=11, fontweight="bold", x=0.01, ha="left")
+    _suptitle(fig, title or _title(ds))
     return fig
 
 
+def _suptitle(fig, text: str, fontsize: float = 11):
+    """Left-aligned bold figure title, wrapped to the figure width (never wider than it)."""
+    import textwrap
+
+    width_pt = fig.get_figwidth() * 72.0
+    per_line = max(20, int(width_pt / (0.6 * fontsize)))  # ~0.6 em per bold character
+    lines = []
+    for part in text.split("\n"):
+        cur = ""
+        for tok in part.split(" - "):  # break preferably between " - " separated parts
+            cand = f"{cur} - {tok}" if cur else tok
+            if len(cand) <= per_line or not cur:
+                cur = cand
+            else:
+                lines.append(cur + " -")
+                cur = tok
+        lines += textwrap.wrap(cur, per_line) or [""]
+    return fig.suptitle("\n".join(lines), fontsize=fontsize, fontweight="bold", x=0.01,
+                        ha="left")
+
+
 def _title(ds: xr.Dataset) -> str:
+    """Figure title: scenario, method, model; a trip on its own line."""
     import json
 
     try:
@@ -522,7 +607,7 @@ def _title(ds: xr.Dataset) -> str:
     except (KeyError, ValueError):
         head = str(ds.attrs.get("scenario", "mmcsim result"))
     if int(ds.attrs.get("tripped", 0)):
-        head += (f" - TRIPPED at {float(ds.attrs.get('stop_time_s', 0)):.3f} s "
+        head += (f"\nTRIPPED at {float(ds.attrs.get('stop_time_s', 0)):.3f} s "
                  f"({ds.attrs.get('trip_cause', '')})")
     return head
 

@@ -256,8 +256,8 @@ class Result:
         Parameters
         ----------
         kind : str
-            One of :data:`PLOT_KINDS`: ``summary`` (a 3x2 overview), ``energies`` (vertical and
-            horizontal), ``vertical``, ``horizontal``, ``udiff0``, ``grid_voltage``,
+            One of :data:`PLOT_KINDS`: ``summary`` (a seven-panel overview), ``energies``
+            (vertical and horizontal), ``vertical``, ``horizontal``, ``udiff0``, ``grid_voltage``,
             ``grid_current``, ``arm_currents``, ``arm_voltages``, ``spread``.
         ax : matplotlib.axes.Axes, optional
             Draw into this axes (single-panel kinds only).
