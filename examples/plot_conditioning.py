@@ -19,11 +19,19 @@ Where a 3x3 method's determinant changes sign between grid points, the exact roo
 (``scipy.optimize.brentq``), added to the grid and labelled, so isolated singular points are
 not hidden by the sampling.
 
-Run:  PYTHONPATH=src python examples/plot_conditioning.py   (writes docs/figures/conditioning.png)
+Run::
+
+    PYTHONPATH=src python examples/plot_conditioning.py            # docs/figures/conditioning.png
+    PYTHONPATH=src python examples/plot_conditioning.py --short --out /tmp/c.png   # coarse grid
+
+``--short`` uses 41 instead of 241 logarithmic grid points (the exact determinant roots are
+still found and added); ``--out`` is the figure file (default: the documentation figure
+``docs/figures/conditioning.png`` of this repository).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -94,9 +102,18 @@ def rcond_curves(builder, V: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
-def main() -> Path:
+DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "conditioning.png"
+
+
+def main(argv: list[str] | None = None) -> Path:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--short", action="store_true",
+                    help="coarser grid of retained voltages (41 instead of 241 points)")
+    ap.add_argument("--out", default=str(DEFAULT_OUT),
+                    help="figure file (default: docs/figures/conditioning.png)")
+    args = ap.parse_args(argv)
     # V = 0 plus a logarithmic grid, to show how each method approaches its singularity
-    V = np.concatenate([[0.0], np.geomspace(1e-6, 1.0, 241)])
+    V = np.concatenate([[0.0], np.geomspace(1e-6, 1.0, 41 if args.short else 241)])
     rows = [("AC grid sag", rcond_curves(grid_sag_point, V)),
             ("internal sag (U_diff)", rcond_curves(internal_sag_point, V))]
     styles = [dict(color="C3", lw=2.5), dict(color="C1", lw=1.5, ls="--"),
@@ -132,7 +149,7 @@ def main() -> Path:
                  "(as does Method 0's): exact roots are added to the grid and labelled",
                  fontsize=10)
     fig.tight_layout()
-    path = Path(__file__).resolve().parents[1] / "docs" / "figures" / "conditioning.png"
+    path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

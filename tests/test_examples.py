@@ -15,16 +15,25 @@ EXAMPLES = {
     "singular_sag.py": ["singular_sag.png", "singular_sag_metrics.csv"],
     "export_comtrade.py": ["internal_D_2013_bin.cfg", "internal_D_2013_bin.dat",
                            "internal_D_1999_ascii.cfg", "internal_D_energies.csv"],
+    # --out is the figure file here (default: the documentation figure in the repository)
+    "plot_conditioning.py": ["conditioning.png"],
 }
+#: Examples whose --out is one file rather than a folder.
+FILE_OUT = {"plot_conditioning.py": "conditioning.png"}
 
 
 @pytest.mark.parametrize("name", sorted(EXAMPLES))
 def test_example_runs_short(name, tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
+    repo_figures = {p: p.stat().st_mtime_ns for p in (ROOT / "docs" / "figures").glob("*")}
+    out = tmp_path / FILE_OUT[name] if name in FILE_OUT else tmp_path
     r = subprocess.run([sys.executable, str(ROOT / "examples" / name), "--short", "--out",
-                        str(tmp_path)], capture_output=True, text=True, timeout=300, env=env,
+                        str(out)], capture_output=True, text=True, timeout=300, env=env,
                        cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     for f in EXAMPLES[name]:
         assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 0, f
     assert "wrote" in r.stdout
+    # nothing is written into the repository's figures
+    assert {p: p.stat().st_mtime_ns for p in (ROOT / "docs" / "figures").glob("*")} == \
+        repo_figures
