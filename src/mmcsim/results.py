@@ -42,14 +42,7 @@ def params_of(ds: xr.Dataset) -> MMCParams:
     src = ds.attrs.get("config_json") or ds.attrs.get("scenario_json")
     if not src:
         return MMCParams()
-    d = json.loads(src)["params"]
-    kw = {k: v for k, v in d.items() if k in MMCParams.__dataclass_fields__}
-    for k in ("z_s_pu", "z_arm_pu"):
-        if k in kw and isinstance(kw[k], list):
-            kw[k] = complex(*kw[k])
-    if "arm_z_dev" in kw:
-        kw["arm_z_dev"] = tuple(kw["arm_z_dev"])
-    return MMCParams(**kw)
+    return MMCParams.from_dict(json.loads(src)["params"])
 
 
 def fault_window(ds: xr.Dataset) -> tuple[float, float] | None:

@@ -26,7 +26,7 @@ from numba import njit
 
 from mmcsim.faults import _validate as _v
 from mmcsim.faults.sags import BalancedPreFault, Sag
-from mmcsim.refcalc.sequences import phasor_to_inst, seq_to_abc
+from mmcsim.refcalc.sequences import phasor_to_inst_rot, seq_to_abc
 
 __all__ = [
     "U_BASE_PHASE",
@@ -37,6 +37,7 @@ __all__ = [
     "segment_index",
     "grid_sequence_at",
     "grid_voltage_abc",
+    "grid_voltage_abc_rot",
     "frt_current_at",
 ]
 
@@ -261,11 +262,31 @@ def grid_voltage_abc(schedule, t, omega, out3):
     out3 : ndarray
         Output, shape ``(3,)``: ``u_a, u_b, u_c`` in V.
     """
+    grid_voltage_abc_rot(schedule, t, math.cos(omega * t), math.sin(omega * t), out3)
+
+
+@njit(cache=True)
+def grid_voltage_abc_rot(schedule, t, cos_wt, sin_wt, out3):
+    """:func:`grid_voltage_abc` with the rotation ``e^{j omega t} = cos_wt + j sin_wt`` given.
+
+    The engine computes the rotation once per step for all phases and stage times.
+
+    Parameters
+    ----------
+    schedule : ndarray
+        Voltage table, shape ``(n, 7)``.
+    t : float
+        Time in s (selects the segment).
+    cos_wt, sin_wt : float
+        cos(omega t) and sin(omega t).
+    out3 : ndarray
+        Output, shape ``(3,)``: ``u_a, u_b, u_c`` in V.
+    """
     up, un, u0 = grid_sequence_at(schedule, t)
     ua, ub, uc = seq_to_abc(up, un, u0)
-    out3[0] = phasor_to_inst(ua, omega, t)
-    out3[1] = phasor_to_inst(ub, omega, t)
-    out3[2] = phasor_to_inst(uc, omega, t)
+    out3[0] = phasor_to_inst_rot(ua, cos_wt, sin_wt)
+    out3[1] = phasor_to_inst_rot(ub, cos_wt, sin_wt)
+    out3[2] = phasor_to_inst_rot(uc, cos_wt, sin_wt)
 
 
 @njit(cache=True)

@@ -221,6 +221,17 @@ class MMCParams:
         c = self.C_SM * (1.0 + self.C_tol * rng.standard_normal((6, self.N)))
         return np.clip(c, 0.5 * self.C_SM, 1.5 * self.C_SM)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> MMCParams:
+        """Inverse of :meth:`to_dict` (unknown keys ignored, complex given as [re, im])."""
+        kw = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        for k in ("z_s_pu", "z_arm_pu"):
+            if isinstance(kw.get(k), (list, tuple)):
+                kw[k] = complex(*kw[k])
+        if "arm_z_dev" in kw:
+            kw["arm_z_dev"] = tuple(kw["arm_z_dev"])
+        return cls(**kw)
+
     def to_dict(self) -> dict:
         """Plain-type dictionary of the parameters (complex as [re, im])."""
         d = asdict(self)

@@ -22,23 +22,11 @@ from numba import njit
 
 from mmcsim.control.controller import controller_step
 from mmcsim.control.openloop import openloop_step
-from mmcsim.faults import grid_sequence_at
+from mmcsim.faults.schedule import grid_voltage_abc_rot as _grid_abc
 from mmcsim.plant.circuit import circuit_rhs, circuit_solve
-from mmcsim.refcalc.sequences import phasor_to_inst_rot, seq_to_abc
 
 CTRL_OPENLOOP = 0
 CTRL_PAPER = 1
-
-
-@njit(cache=True)
-def _grid_abc(sched, t, c, s, ug):
-    # same values as mmcsim.faults.grid_voltage_abc, with the rotation e^{j omega t} = c + j s
-    # computed once per step by the caller instead of two trigonometric calls per phase
-    up, un, u0 = grid_sequence_at(sched, t)
-    ua, ub, uc = seq_to_abc(up, un, u0)
-    ug[0] = phasor_to_inst_rot(ua, c, s)
-    ug[1] = phasor_to_inst_rot(ub, c, s)
-    ug[2] = phasor_to_inst_rot(uc, c, s)
 
 
 @njit(cache=True)

@@ -6,7 +6,6 @@ Each function reads the stored runs (netCDF) and returns a matplotlib figure; no
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -29,12 +28,11 @@ def _load(rows: list[dict], scenario: str, method: int) -> xr.Dataset | None:
 
 
 def _pu(ds: xr.Dataset) -> dict:
-    p = json.loads(ds.attrs["config_json"])["params"]
-    U_base = p["U_n"] / np.sqrt(3.0)
-    I_base = p["S_n"] / (np.sqrt(3.0) * p["U_n"])
-    E_n = 0.5 * p["C_SM"] / p["N"] * p["U_dc"] ** 2
-    return {"U": U_base, "I": I_base, "E": E_n, "S": p["S_n"], "Udc": p["U_dc"],
-            "N": p["N"]}
+    from mmcsim.results import params_of
+
+    p = params_of(ds)
+    return {"U": p.U_base, "I": p.I_base, "E": p.E_arm_nom, "S": p.S_n, "Udc": p.U_dc,
+            "N": p.N}
 
 
 def _shade(ax, ts: float, tc: float) -> None:
@@ -104,8 +102,9 @@ def power_balance_figure(rows: list[dict], scenario: str, method: int, timing: s
     if ds is None:
         return fig
     b = _pu(ds)
-    p = json.loads(ds.attrs["config_json"])["params"]
-    Z_arm = complex(*p["z_arm_pu"]) * p["U_n"] ** 2 / p["S_n"]
+    from mmcsim.results import params_of
+
+    Z_arm = params_of(ds).Z_arm
     n = ds.time.size
 
     def c(name):

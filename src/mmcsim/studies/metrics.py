@@ -73,12 +73,7 @@ def run_metrics(
     """
     from mmcsim.plant.params import MMCParams
 
-    pd_ = _params_from_attrs(ds)
-    kw = {k: v for k, v in pd_.items() if k in MMCParams.__dataclass_fields__}
-    for k in ("z_s_pu", "z_arm_pu"):
-        kw[k] = complex(*kw[k])
-    kw["arm_z_dev"] = tuple(kw["arm_z_dev"])
-    p = MMCParams(**kw)
+    p = MMCParams.from_dict(_params_from_attrs(ds))
     En = p.E_arm_nom
     t = ds.time.values
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0

@@ -65,11 +65,13 @@ def _spectral(ds, t0: float, t1: float) -> tuple[float, float]:
     dt = float(np.median(np.diff(w.time.values)))
     if dt > 2e-4:
         return math.nan, math.nan
-    cfg = json.loads(ds.attrs["config_json"])["params"]
-    S_n, U_dc = cfg["S_n"], cfg["U_dc"]
+    from mmcsim.results import params_of
+
+    cfg = params_of(ds)
+    S_n, U_dc = cfg.S_n, cfg.U_dc
     p = np.sum(w["u_g"].values * w["i_s"].values, axis=1)
-    a_p = harmonic_amplitudes(p, dt, cfg["f_n"], 3)
-    a_i = harmonic_amplitudes(w["i_dc"].values, dt, cfg["f_n"], 3)
+    a_p = harmonic_amplitudes(p, dt, cfg.f_n, 3)
+    a_i = harmonic_amplitudes(w["i_dc"].values, dt, cfg.f_n, 3)
     return float(a_p[2] / S_n), float(a_i[1] / (S_n / U_dc))
 
 
