@@ -58,8 +58,28 @@ def reference(op, P_ref, I_dc, I_max, U0max, scale, solver="CLARABEL"):
         if x.value is None or p2.status not in ("optimal", "optimal_inaccurate"):
             x.value = x1  # stage 2 degenerate: keep the stage-1 minimiser
     xs = np.asarray(x.value) / g
+    xf = feasible_projection(xs, rho, U)
     return dict(x=xs, r=float(np.linalg.norm(A @ xs - b)), cost=float(0.5 * xs @ xs),
-                status=p2.status, feasible=feasible, A=A, b=b)
+                status=p2.status, feasible=feasible, A=A, b=b, x_feasible=xf,
+                r_feasible=float(np.linalg.norm(A @ xf - b)))
+
+
+def feasible_projection(x, rho, U):
+    """The reference made feasible: currents scaled into every phase limit, U0 clipped.
+
+    Clarabel's answer may exceed a limit by its feasibility tolerance (~1e-8), which near a
+    deliverable demand moves the residual by more than 1e-6 relative; its projection is a
+    feasible point, so a correct kernel cannot end above it.
+    """
+    xf = np.array(x, float)
+    f = 1.0
+    for Lk, rk in zip(phase_maps(), rho, strict=True):
+        n = float(np.linalg.norm(Lk @ xf[:4]))
+        if n > rk:
+            f = min(f, rk / n)
+    xf[:4] *= f
+    xf[4] = min(max(xf[4], -U), U)
+    return xf
 
 
 Z_S = 0.005 + 0.18j
@@ -163,9 +183,17 @@ def compare(res, op, P, idc, Im, U0, scale):
     for Lk, rk in zip(phase_maps(), rho, strict=True):
         viol = max(viol, (np.linalg.norm(Lk @ x[:4]) - rk) / max(rho.max(), 1e-300))
     viol = max(viol, (abs(x[4]) - U0 / scale[1]) / max(U0 / scale[1], 1e-300))
+    # the problem the kernel solves, at its answer and at the feasible reference point
+    eps = float(scale[3])
+    xf = ref["x_feasible"]
+    f_k = 0.5 * r * r + 0.5 * eps * float(x @ x)
+    f_ref = 0.5 * ref["r_feasible"] ** 2 + 0.5 * eps * float(xf @ xf)
+    f_gap = (f_k - f_ref) / max(f_ref, 1e-300)
     if ref["feasible"]:
         gap = abs(cost - ref["cost"]) / max(ref["cost"], 1e-300)
-        return dict(kind="feasible", obj_gap=gap, viol=viol, feasible=True, res_rel=r / bn)
+        return dict(kind="feasible", obj_gap=gap, viol=viol, feasible=True, res_rel=r / bn,
+                    f_gap=f_gap)
     r1 = ref["r"]
     gap = abs(r * r - r1 * r1) / max(r1 * r1, 1e-12 * bn * bn)
-    return dict(kind="infeasible", obj_gap=gap, viol=viol, feasible=False, res_rel=r / bn)
+    return dict(kind="infeasible", obj_gap=gap, viol=viol, feasible=False, res_rel=r / bn,
+                f_gap=f_gap)

@@ -101,59 +101,86 @@ def test_fast_path_is_exact_minimum_norm():
 
 
 # ------------------------------------------------------------------------------ cvxpy
-def test_agrees_with_cvxpy_on_random_and_singular_points():
-    t0 = time.perf_counter()
-    worst = {"feasible": 0.0, "infeasible": 0.0}
-    viol = 0.0
-    caps = 0
-    pts = random_points(80, seed=11, singular_fraction=0.2)
-    pts += [(op, np.array([0.05, -0.2, 0.1]), idc, np.full(3, 0.5), 0.02)
-            for op, idc in singular_points().values()]
-    for op, P, idc, Im, U0 in pts:
+def _check_against_clarabel(pts):
+    """Compare the kernel with the lexicographic Clarabel reference on ``pts``.
+
+    Returns a dict of figures. Three measures per point (tests/method5_reference.py):
+
+    - ``viol``: the kernel's worst limit violation (relative);
+    - ``f_gap``: the kernel's objective (the problem it solves, eps included) against the
+      same objective at Clarabel's answer made feasible: a correct kernel is never above it;
+    - ``obj_gap``: the lexicographic objective (cost when deliverable, squared undelivered
+      power otherwise), two-sided. It may exceed 1e-6 for two documented reasons only: the
+      eps bias of a deliverable point solved by the fast path (at most 2 eps / sigma_min^2
+      relative, docs/theory.md 12.4), and, for an undeliverable one, Clarabel's feasibility
+      tolerance (~1e-8), which is then the worse of the two feasible points (f_gap < 0).
+    """
+    eps = SCALE_PU[3]
+    fig = dict(n=0, caps=0, zero_limit=0, viol=0.0, f_gap=-np.inf, gaps=[], unexplained=[],
+               bias=0, ref_worse=0)
+    for i, (op, P, idc, Im, U0) in enumerate(pts):
         r = _solve(op, P, idc, Im, U0)
         c = compare(r, op, P, idc, Im, U0, SCALE_PU)
         if c["kind"] == "trivial":
             continue
-        # the iteration-cap points are left out of the objective check (a known shortfall,
-        # see the slow test below) but counted, so that more of them fail the test
-        caps += r.status == STATUS_CAP
-        if r.status != STATUS_CAP:
-            worst[c["kind"]] = max(worst[c["kind"]], c["obj_gap"])
-        viol = max(viol, c["viol"])
-        if c["feasible"]:
-            assert c["res_rel"] < 1e-7
-    assert worst["feasible"] < 1e-6, worst
-    assert worst["infeasible"] < 1e-6, worst
-    assert viol < 1e-8
-    assert caps <= 5, caps  # measured: 5 of the 111 points end at the iteration cap
+        fig["n"] += 1
+        fig["caps"] += r.status == STATUS_CAP
+        fig["zero_limit"] += bool((np.asarray(Im) == 0).any())
+        fig["viol"] = max(fig["viol"], c["viol"])
+        fig["f_gap"] = max(fig["f_gap"], c["f_gap"])
+        fig["gaps"].append(c["obj_gap"])
+        # a deliverable demand is delivered to eps / sigma_min^2 (the regularisation's bias
+        # in the weakest direction, docs/theory.md 12.3), and to 1e-7 where that is smaller
+        if c["feasible"] and c["res_rel"] > 1e-7 + eps / max(r.sigma_min, 1e-300) ** 2:
+            fig["unexplained"].append((i, "undelivered", c["res_rel"], r.sigma_min, r.status))
+        if c["obj_gap"] > 1e-6:
+            bias = 2 * eps / max(r.sigma_min, 1e-300) ** 2 if r.status == STATUS_FAST else 0.0
+            if c["feasible"] and c["obj_gap"] <= 1e-6 + bias:
+                fig["bias"] += 1
+            elif not c["feasible"] and c["f_gap"] < 0.0:
+                fig["ref_worse"] += 1
+            else:
+                fig["unexplained"].append((i, c["kind"], c["obj_gap"], c["f_gap"], r.status))
+    fig["gaps"] = np.array(fig["gaps"])
+    return fig
+
+
+def test_agrees_with_cvxpy_on_random_and_singular_points():
+    t0 = time.perf_counter()
+    pts = random_points(80, seed=11, singular_fraction=0.2)
+    pts += [(op, np.array([0.05, -0.2, 0.1]), idc, np.full(3, 0.5), 0.02)
+            for op, idc in singular_points().values()]
+    fig = _check_against_clarabel(pts)
+    assert fig["caps"] == 0
+    assert fig["viol"] < 1e-8
+    assert fig["f_gap"] < 1e-6
+    assert fig["gaps"].max() < 1e-6
+    assert not fig["unexplained"]
     assert time.perf_counter() - t0 < 60
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known shortfall (docs/theory.md 12.4): without a proximal term the kernel ends at its "
-    "iteration cap at 179 of the 10^4 points (seed 2024), where the objective is off by up to "
-    "95x (0.999-quantile 1.0); the limits hold (1e-10)"))
 def test_agrees_with_cvxpy_on_ten_thousand_points(capsys):
+    """10^4 random points (seed 2024): 10 % exactly singular, ~5 % with a phase allowed no
+    current, ~5 % with no U_diff^0DC; about 190 s. Measured (docs/theory.md 12.4): no
+    iteration cap, worst violation 3e-12, never above the feasible reference by more than
+    5e-8, ten points with a lexicographic gap above 1e-6, each explained."""
     t0 = time.perf_counter()
-    gaps, viols, caps, kinds = [], [], 0, []
-    for op, P, idc, Im, U0 in random_points(10_000, seed=2024, singular_fraction=0.1):
-        r = _solve(op, P, idc, Im, U0)
-        c = compare(r, op, P, idc, Im, U0, SCALE_PU)
-        if c["kind"] == "trivial":
-            continue
-        caps += r.status == STATUS_CAP
-        gaps.append(c["obj_gap"])
-        viols.append(c["viol"])
-        kinds.append(c["kind"])
-    gaps = np.array(gaps)
+    fig = _check_against_clarabel(random_points(10_000, seed=2024, singular_fraction=0.1))
+    g = fig["gaps"]
     with capsys.disabled():
-        print(f"\n10^4 cvxpy comparison: {time.perf_counter() - t0:.0f} s, worst objective gap "
-              f"{gaps.max():.2e} (feasible {gaps[np.array(kinds) == 'feasible'].max():.2e}), "
-              f"worst violation {max(viols):.2e}, iteration-cap points {caps}")
-    assert max(viols) < 1e-8
-    assert np.quantile(gaps, 0.999) < 1e-6
-    assert gaps.max() < 1e-4
+        print(f"\n10^4 cvxpy comparison: {time.perf_counter() - t0:.0f} s, {fig['n']} points "
+              f"({fig['zero_limit']} with a zero phase limit), iteration caps {fig['caps']}, "
+              f"worst violation {fig['viol']:.1e}, worst objective above the feasible "
+              f"reference {fig['f_gap']:.1e}; lexicographic gap: max {g.max():.1e}, "
+              f"0.999-quantile {np.quantile(g, 0.999):.1e}, {(g > 1e-6).sum()} above 1e-6 "
+              f"({fig['bias']} eps bias, {fig['ref_worse']} reference the worse), "
+              f"unexplained {fig['unexplained']}")
+    assert fig["zero_limit"] > 300  # the degenerate cones are exercised
+    assert fig["caps"] == 0
+    assert fig["viol"] < 1e-8
+    assert fig["f_gap"] < 1e-6
+    assert not fig["unexplained"]
 
 
 # ------------------------------------------------------------------------------ boundedness

@@ -36,15 +36,23 @@ Solver (bounded, allocation-free):
    :math:`i^k = \Pi_{|i| \le \rho_k}(3(m_k a_k + n))`, :math:`u = \Pi_{[-\hat U, \hat U]}(c^T m)`,
    and :math:`(m, n)` minimises a convex, C^1, piecewise-smooth function :math:`\Psi`.
    Semismooth Newton with Armijo backtracking, warm-started at the fast-path multipliers, at most
-   :data:`MAX_NEWTON` iterations of at most :data:`MAX_BACKTRACK` halvings. If the cap is hit the
-   last primal iterate (always within the limits) is returned and ``status`` = 2.
+   :data:`MAX_NEWTON` iterations of at most :data:`MAX_BACKTRACK` halvings (with a
+   Levenberg-Marquardt shift where no halving descends).
+3. If Newton fails, an interior-point method on the same problem, whose answer is polished
+   onto its active limits (KKT equations of the active set, Newton); ``status`` = 4, or 2 if
+   it does not converge (the returned point is then the best iterate, within the limits).
+4. A phase limit at or below ``max(ZERO_EFFORT, ZERO_LIMIT_REL * max limit)`` (normalised
+   units) counts as zero and the exact reduced problem of :mod:`~mmcsim.refcalc.method5_zero_phase`
+   is solved instead (no degenerate cone for the solvers above); a zero U_diff^0DC bound drops
+   U_diff^0DC's column.
 
 Output vector of :func:`method5_core` (:data:`OUT5_SIZE` entries; index constants ``O5_*``):
 
 =====  ==========================================================================
 0-3    Re I_sum+, Im I_sum+, Re I_sum-, Im I_sum-   (unit of ``I_max``)
-4      limited: 1 if any limit (a phase current or U_diff^0DC) is active
-5      sigma_min of the scaled 3x5 matrix (dimensionless, S_ref per scaled unit)
+4      limited: 1 if any limit (a phase current or a non-zero U_diff^0DC bound) is active
+5      sigma_min of the scaled 3x5 matrix (dimensionless, S_ref per scaled unit; 3x4 when
+       the U_diff^0DC bound is zero)
 6      undelivered power ||P_ref - A x||_2 (unit of ``P_ref``)
 7      singular: 1 if sigma_min <= sqrt(eps) (a direction is damped, not delivered)
 8      U_diff^0DC (unit of ``U0max``)
@@ -65,6 +73,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from mmcsim.refcalc.method5_zero_phase import (
+    ZERO_EFFORT,
+    ZERO_LIMIT_REL,
+    ZP_WORK,
+    no_current_u,
+    zero_phase_solve,
+)
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.vertical import (
     _EA,
@@ -96,7 +111,7 @@ O5_STATUS = 14
 STATUS_FAST, STATUS_CONSTRAINED, STATUS_CAP, STATUS_TRIVIAL, STATUS_IPM = 0, 1, 2, 3, 4
 
 #: Length of the float64 scratch vector ``work`` of :func:`method5_core`.
-WORK5_SIZE = 308
+WORK5_SIZE = 308 + ZP_WORK
 #: Length of the ``scale`` vector: [I_ref, U_ref, S_ref, eps].
 SCALE5_SIZE = 4
 
@@ -282,6 +297,7 @@ _AX, _AY, _C, _RHO, _B, _W, _F, _D, _T, _FT, _H = 0, 3, 6, 9, 12, 15, 20, 25, 30
 # (after _XB = 290-294 of the interior-point block below): 296-302 phase currents x, y of the
 # three phases and u; 303-307 the same in sequence coordinates [Re I+, Im I+, Re I-, Im I-, u]
 _CEN = 296
+_ZP = 308  # ZP_WORK floats: the zero-phase solver's tableau (method5_zero_phase)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -407,23 +423,36 @@ def _newton(wk, Uh, eps):
         dmax = 0.0
         for i in range(5):
             dmax = max(dmax, abs(wk[_H + i * 5 + i]))
-        _chol5_solve(wk, 1e-13 * dmax + 1e-300)
-        gd = 0.0
-        for i in range(5):
-            gd += wk[_F + i] * wk[_D + i]
-        step = 1.0
         ok = False
-        for _ in range(MAX_BACKTRACK + 1):
+        for attempt in range(3):
+            if attempt == 0:
+                reg = 1e-13 * dmax + 1e-300
+            else:
+                # the step was useless: a direction with curvature only at the kinks of Psi
+                # (a phase saturated radially, so that its multiplier moves nothing until the
+                # current leaves the limit) made the Newton step ~1e9 times too long for any
+                # of the halvings; a Levenberg-Marquardt shift of the gradient's size (then
+                # 1e3 times that) shortens it (found at a deliverable point of the 10^4 check)
+                reg = max(reg, fn) * (1.0 if attempt == 1 else 1e3)
+                _dual_eval(wk, _W, Uh, eps, _F, True)
+            _chol5_solve(wk, reg)
+            gd = 0.0
             for i in range(5):
-                wk[_T + i] = wk[_W + i] + step * wk[_D + i]
-            pt = _dual_eval(wk, _T, Uh, eps, _FT, False)
-            ft2 = 0.0
-            for i in range(5):
-                ft2 += wk[_FT + i] * wk[_FT + i]
-            if pt <= psi + 1e-4 * step * gd or ft2 < (1.0 - 1e-4 * step) * fn2:
-                ok = True
+                gd += wk[_F + i] * wk[_D + i]
+            step = 1.0
+            for _ in range(MAX_BACKTRACK + 1):
+                for i in range(5):
+                    wk[_T + i] = wk[_W + i] + step * wk[_D + i]
+                pt = _dual_eval(wk, _T, Uh, eps, _FT, False)
+                ft2 = 0.0
+                for i in range(5):
+                    ft2 += wk[_FT + i] * wk[_FT + i]
+                if pt <= psi + 1e-4 * step * gd or ft2 < (1.0 - 1e-4 * step) * fn2:
+                    ok = True
+                    break
+                step *= 0.5
+            if ok:
                 break
-            step *= 0.5
         if not ok:
             return STATUS_CAP, it
         for i in range(5):
@@ -826,6 +855,184 @@ def _ipm(wk, Uh, eps):
 
 
 # --------------------------------------------------------------------------------------------
+# Active-set polish of the interior point's answer
+# --------------------------------------------------------------------------------------------
+# The interior point stops at a complementarity gap of ~1e-12 with its iterate strictly inside
+# every limit; a limit that is active is then missed by gap/multiplier, which with a small
+# multiplier is ~1e-8 of the limit and was measured to put 1e-6-1e-5 relative error on the
+# undelivered power (8 points of the 10^4-point check). The polish takes the limits the
+# answer is within 1e-4 of as active, solves the equality-constrained problem (the KKT
+# equations of  min F  s.t.  |i^k|^2 = rho_k^2 for the active phases, u = +-U if the bound is
+# active) by Newton from the interior point's answer and multipliers, and keeps the result
+# only if it is within every limit, its multipliers are non-negative and F does not increase.
+_PT = 122  # (8 x 9) tableau, in the interior point's scratch (free once it has returned)
+_PX = 214  # 5 floats: polished x
+_PL = 219  # 3 floats: multipliers of the active phases
+_PA = 222  # 3 floats: 1 if phase k is active
+POLISH_ITER = 4
+POLISH_ACTIVE = 1e-4
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _primal_obj(wk, xo, mu):
+    """F(x) = 1/2 ||A x - b||^2 + mu/2 ||x - c||^2 (normalised) for x at wk[xo:xo+5]."""
+    f = 0.0
+    for k in range(3):
+        ix = 0.0
+        iy = 0.0
+        for j in range(4):
+            ix += _lrow(k, 0, j) * wk[xo + j]
+            iy += _lrow(k, 1, j) * wk[xo + j]
+        r = wk[_B + k] - (wk[_AX + k] * ix + wk[_AY + k] * iy + wk[_C + k] * wk[xo + 4])
+        f += 0.5 * r * r
+    for j in range(5):
+        d = wk[xo + j] - wk[_CEN + 7 + j]
+        f += 0.5 * mu * d * d
+    return f
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _gauss_solve(wk, o, n):
+    """Solve the n x n system of the row-major tableau wk[o:] (n + 1 columns, last the rhs).
+
+    Partial pivoting; the solution overwrites the rhs column. Returns False if singular.
+    """
+    w = n + 1
+    for j in range(n):
+        p = j
+        best = abs(wk[o + j * w + j])
+        for r in range(j + 1, n):
+            v = abs(wk[o + r * w + j])
+            if v > best:
+                best = v
+                p = r
+        if not best > 0.0 or not best < np.inf:
+            return False
+        if p != j:
+            for c in range(w):
+                t = wk[o + j * w + c]
+                wk[o + j * w + c] = wk[o + p * w + c]
+                wk[o + p * w + c] = t
+        piv = wk[o + j * w + j]
+        for r in range(j + 1, n):
+            f = wk[o + r * w + j] / piv
+            if f != 0.0:
+                for c in range(j, w):
+                    wk[o + r * w + c] -= f * wk[o + j * w + c]
+    for j in range(n - 1, -1, -1):
+        acc = wk[o + j * w + n]
+        for c in range(j + 1, n):
+            acc -= wk[o + j * w + c] * wk[o + c * w + n]
+        wk[o + j * w + n] = acc / wk[o + j * w + j]
+    return True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _ipm_polish(wk, Uh, mu):
+    """Polish the interior point's answer at wk[_X:_X+5] in place (see the block comment).
+
+    Needs Q and q of the interior point (wk[_Q:], wk[_QV:]) and its last multipliers wk[_Z:].
+    Returns 0 if the interior point's answer is kept, 1 if the polished one is (its last
+    Newton step below 1e-10 of the answer's size: converged), 2 if it is kept but not converged.
+    """
+    for j in range(5):
+        wk[_PX + j] = wk[_X + j]
+    na = 0
+    for k in range(3):
+        ix = 0.0
+        iy = 0.0
+        for j in range(4):
+            ix += _lrow(k, 0, j) * wk[_X + j]
+            iy += _lrow(k, 1, j) * wk[_X + j]
+        rk = wk[_RHO + k]
+        wk[_PA + k] = 0.0
+        wk[_PL + k] = 0.0
+        if rk > 0.0 and math.hypot(ix, iy) >= rk * (1.0 - POLISH_ACTIVE):
+            wk[_PA + k] = 1.0
+            wk[_PL + k] = max(wk[_Z + 3 * k], 0.0) / rk
+            na += 1
+    nv = 5
+    if Uh > 0.0 and abs(wk[_X + 4]) >= Uh * (1.0 - POLISH_ACTIVE):
+        wk[_PX + 4] = Uh if wk[_X + 4] > 0.0 else -Uh
+        nv = 4
+    if na == 0 and nv == 5:
+        return 0  # nothing active: the interior point's answer is an unconstrained one
+    n = nv + na
+    w = n + 1
+    dlast = np.inf
+    for _ in range(POLISH_ITER):
+        for i in range(n * w):
+            wk[_PT + i] = 0.0
+        # stationarity rows: (Q + sum_k lam_k D_k) x + q, Jacobian Q + sum lam D, columns D_k x
+        for i in range(nv):
+            acc = wk[_QV + i]
+            for j in range(5):
+                acc += wk[_Q + 5 * i + j] * wk[_PX + j]
+            for j in range(nv):
+                wk[_PT + i * w + j] = wk[_Q + 5 * i + j]
+            wk[_PT + i * w + n] = -acc
+        col = nv
+        for k in range(3):
+            if wk[_PA + k] == 0.0:
+                continue
+            lam = wk[_PL + k]
+            ix = 0.0
+            iy = 0.0
+            for j in range(4):
+                ix += _lrow(k, 0, j) * wk[_PX + j]
+                iy += _lrow(k, 1, j) * wk[_PX + j]
+            for i in range(min(nv, 4)):
+                dxi = _lrow(k, 0, i) * ix + _lrow(k, 1, i) * iy  # (D_k x)_i = L_k^T (L_k x)
+                wk[_PT + i * w + n] -= lam * dxi
+                wk[_PT + i * w + col] = dxi
+                wk[_PT + col * w + i] = dxi
+                for j in range(min(nv, 4)):
+                    wk[_PT + i * w + j] += lam * (_lrow(k, 0, i) * _lrow(k, 0, j)
+                                                  + _lrow(k, 1, i) * _lrow(k, 1, j))
+            wk[_PT + col * w + n] = -0.5 * (ix * ix + iy * iy - wk[_RHO + k] ** 2)
+            col += 1
+        if not _gauss_solve(wk, _PT, n):
+            return 0
+        dlast = 0.0
+        xs = 0.0
+        for j in range(nv):
+            wk[_PX + j] += wk[_PT + j * w + n]
+            dlast = max(dlast, abs(wk[_PT + j * w + n]))
+            xs = max(xs, abs(wk[_PX + j]))
+        dlast /= xs + 1e-300
+        col = nv
+        for k in range(3):
+            if wk[_PA + k] != 0.0:
+                wk[_PL + k] += wk[_PT + col * w + n]
+                col += 1
+    # keep it only if it is a KKT point of the original problem and no worse
+    for k in range(3):
+        if wk[_PA + k] != 0.0 and not wk[_PL + k] >= 0.0:
+            return 0
+        ix = 0.0
+        iy = 0.0
+        for j in range(4):
+            ix += _lrow(k, 0, j) * wk[_PX + j]
+            iy += _lrow(k, 1, j) * wk[_PX + j]
+        if not math.hypot(ix, iy) <= wk[_RHO + k] * (1.0 + 1e-12):
+            return 0
+    if not abs(wk[_PX + 4]) <= Uh:
+        return 0
+    if nv == 4:
+        # the bound's multiplier: dF/du must push u outward (d/du of F at the bound)
+        g = wk[_QV + 4]
+        for j in range(5):
+            g += wk[_Q + 20 + j] * wk[_PX + j]
+        if not g * wk[_PX + 4] <= 0.0:
+            return 0
+    if not _primal_obj(wk, _PX, mu) <= _primal_obj(wk, _X, mu):
+        return 0
+    for j in range(5):
+        wk[_X + j] = wk[_PX + j]
+    return 1 if dlast <= 1e-10 else 2
+
+
+# --------------------------------------------------------------------------------------------
 # The kernel
 # --------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -1007,6 +1214,13 @@ def _method5_impl(
             wk[_B + k] /= bn
         wk[_RHO + k] = min(_pos(I_max[k]) / i_ref * gx, 1e200)
     Uh = min(_pos(U0max) / u_ref * gx, 1e200)
+    if not _pos(U0max) > 0.0 or (bn > 0.0 and Uh <= ZERO_EFFORT):
+        # no U_diff^0DC to use (a zero bound, or one that moves at most ZERO_EFFORT of the
+        # request): its column is dropped, so that no solver meets an interval with an empty
+        # interior (the interior point once ended 9 % off the optimum at such a point)
+        Uh = 0.0
+        for k in range(3):
+            wk[_C + k] = 0.0
     # the centre, normalised, in sequence and in phase coordinates
     has_cen = cs0 != 0.0 or cs1 != 0.0 or cs2 != 0.0 or cs3 != 0.0 or cs4 != 0.0
     if has_cen:
@@ -1124,14 +1338,61 @@ def _method5_impl(
     status = STATUS_FAST
     iters = 0
     use_ipm = False
+    reduced = False
+    ipx = ipy = inx = iny = u = 0.0
     if not inside:
+        # a phase allowed no current (limit <= ZERO_LIMIT_REL of the largest): its cone has no
+        # interior, which the general solvers handle badly; the exact reduced problem instead
+        rlim = max(ZERO_EFFORT, ZERO_LIMIT_REL * max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]))
+        nzero = 0
+        kz = 0
+        for k in range(3):
+            if wk[_RHO + k] <= rlim:
+                nzero += 1
+                kz = k
+        if nzero > 0:
+            reduced = True
+            status = STATUS_CONSTRAINED
+            axs = (wk[_AX], wk[_AX + 1], wk[_AX + 2])
+            ays = (wk[_AY], wk[_AY + 1], wk[_AY + 2])
+            ccs = (c0, c1, c2)
+            bbs = (wk[_B], wk[_B + 1], wk[_B + 2])
+            if nzero >= 2:
+                u = no_current_u(ccs, bbs, wk[_CEN + 6], Uh, muh)
+            else:
+                kj = (kz + 1) % 3
+                kl = (kz + 2) % 3
+                w0, w1, u, iters = zero_phase_solve(
+                    wk, _ZP, kz, axs, ays, ccs, bbs,
+                    0.5 * (wk[_CEN + 2 * kj] - wk[_CEN + 2 * kl]),
+                    0.5 * (wk[_CEN + 2 * kj + 1] - wk[_CEN + 2 * kl + 1]),
+                    wk[_CEN + 6], min(wk[_RHO + kj], wk[_RHO + kl]), Uh, muh)
+                # i^kj = w, i^kl = -w: I+ = 1/3 sum_k i^k e^{-j alpha_k}, I- with e^{+j alpha_k}
+                for k in range(3):
+                    if k == kz:
+                        continue
+                    sg = 1.0 if k == kj else -1.0
+                    px = sg * w0
+                    py = sg * w1
+                    er = _EA[k].real
+                    ei = _EA[k].imag
+                    ipx += (px * er + py * ei) / 3.0
+                    ipy += (py * er - px * ei) / 3.0
+                    inx += (px * er - py * ei) / 3.0
+                    iny += (py * er + px * ei) / 3.0
+            u = min(max(u, -Uh), Uh)
+    if not inside and not reduced:
         status, iters = _newton(wk, Uh, muh)
         if status != STATUS_CONSTRAINED:
             st2, it2 = _ipm(wk, Uh, muh)
+            if _ipm_polish(wk, Uh, muh) == 1:
+                st2 = STATUS_CONSTRAINED
             status = STATUS_IPM if st2 == STATUS_CONSTRAINED else STATUS_CAP
             iters += it2
             use_ipm = True
-    if use_ipm:
+    if reduced:
+        pass
+    elif use_ipm:
         ipx = wk[_X]
         ipy = wk[_X + 1]
         inx = wk[_X + 2]
