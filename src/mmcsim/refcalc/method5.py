@@ -129,6 +129,15 @@ EPS_SMOOTH = 1e-6
 #: evaluations of the dual; typical constrained points need 3-10 iterations).
 MAX_NEWTON = 40
 MAX_BACKTRACK = 30
+#: Halvings of a step recomputed with the Levenberg-Marquardt shift (its length is that of the
+#: gradient, so a few must do).
+MAX_BACKTRACK_SHIFTED = 6
+#: Shifted steps per solve. The deliverable point where the shift was found necessary needs
+#: one; where shifts keep being needed the multipliers are on the 1/eps scale (the demand
+#: cannot be delivered) and the interior point is the better solver: without a cap the shifts
+#: added 13 slow Newton iterations per interior-point point at demands 30x the typical ones
+#: (mean iterations 10.8 -> 14.4 per point; 13.0 with this cap).
+MAX_SHIFTED = 1
 #: Convergence tolerance on the normalised dual gradient (powers / max|P_ref|).
 TOL_NEWTON = 1e-12
 #: Interior-point fallback: iteration cap and tolerance (residual and complementarity gap).
@@ -410,6 +419,7 @@ def _newton(wk, Uh, eps):
     rmax = max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2])
     tol = TOL_NEWTON * (1.0 + rmax)
     psi = _dual_eval(wk, _W, Uh, eps, _F, True)
+    nshift = 0
     for it in range(MAX_NEWTON + 1):
         fn = 0.0
         fn2 = 0.0
@@ -424,7 +434,7 @@ def _newton(wk, Uh, eps):
         for i in range(5):
             dmax = max(dmax, abs(wk[_H + i * 5 + i]))
         ok = False
-        for attempt in range(3):
+        for attempt in range(3 if nshift < MAX_SHIFTED else 1):
             if attempt == 0:
                 reg = 1e-13 * dmax + 1e-300
             else:
@@ -435,12 +445,16 @@ def _newton(wk, Uh, eps):
                 # 1e3 times that) shortens it (found at a deliverable point of the 10^4 check)
                 reg = max(reg, fn) * (1.0 if attempt == 1 else 1e3)
                 _dual_eval(wk, _W, Uh, eps, _F, True)
+                if attempt == 1:
+                    nshift += 1
             _chol5_solve(wk, reg)
             gd = 0.0
             for i in range(5):
                 gd += wk[_F + i] * wk[_D + i]
             step = 1.0
-            for _ in range(MAX_BACKTRACK + 1):
+            # the shifted steps are of the gradient's length: a few halvings must do
+            nbt = MAX_BACKTRACK if attempt == 0 else MAX_BACKTRACK_SHIFTED
+            for _ in range(nbt + 1):
                 for i in range(5):
                     wk[_T + i] = wk[_W + i] + step * wk[_D + i]
                 pt = _dual_eval(wk, _T, Uh, eps, _FT, False)
