@@ -153,3 +153,20 @@ def test_interior_point_answer_is_polished_onto_its_active_limits():
     cons.append(cp.abs(z[4]) <= d["U0"] / SCALE_PU[1])
     cp.Problem(cp.Minimize(cp.sum_squares(A @ z - b)), cons).solve(solver="CLARABEL")
     assert np.sum((A @ x - b) ** 2) <= np.sum((A @ z.value - b) ** 2) * (1 + 1e-6)
+
+
+def test_unit_current_powers_are_two_calls_of_the_identity_bit_for_bit():
+    """The one-pass pair (limiter levers, Method 5's effective voltages) is _method_ac_power
+    at I_sum+ = 1 and at I_sum+ = j, to the last bit, for every method."""
+    from mmcsim.refcalc.vertical import _method_ac_power, _unit_current_powers
+
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        args = tuple(complex(*rng.normal(size=2)) for _ in range(7))
+        for m in range(5):
+            a, b = np.empty(3), np.empty(3)
+            _method_ac_power(m, *args, 1.0 + 0.0j, 0.0j, a)
+            _method_ac_power(m, *args, 1.0j, 0.0j, b)
+            p = np.full(8, np.nan)
+            _unit_current_powers(m, *args, p, 1, p, 5)
+            assert np.array_equal(p[1:4], a) and np.array_equal(p[5:8], b)

@@ -79,6 +79,7 @@ from mmcsim.refcalc.vertical import (
     _smallest_sv,
     _solve_refined,
     _svd_solve,
+    _unit_current_powers,
 )
 
 #: Rules for bringing a method's solution inside the per-phase limits.
@@ -470,8 +471,7 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
 def _phase_levers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, g, col):
     """|w_k| with P^k = Re(I^k w_k): the power per ampere of each phase (from the identity)."""
     # I_sum+ = 1 gives I^k = e^{j alpha_k}; I_sum+ = j gives j e^{j alpha_k}
-    _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, 1.0 + 0.0j, 0.0j, g)
-    _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, 1.0j, 0.0j, col)
+    _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, g, 0, col, 0)
     for k in range(3):
         g[k] = math.sqrt(g[k] * g[k] + col[k] * col[k])
 

@@ -9,7 +9,7 @@ Model (Method 4's, ``docs/theory.md`` section "Method 5"): the identity with
 i.e. phase k's vertical power depends on the AC additive current only through that phase's own
 phasor :math:`I_{sum}^k = I_{sum}^+ e^{j\alpha_k} + I_{sum}^- e^{-j\alpha_k}` and an effective
 voltage :math:`E^k`. :math:`E^k` is not re-derived here: it is read off the Method-4 model of
-:mod:`mmcsim.refcalc.vertical` (``_method_ac_power`` on unit currents), and the DC column from
+:mod:`mmcsim.refcalc.vertical` (``_unit_current_powers``), and the DC column from
 ``vertical_power_phase``.
 
 Problem, in scaled units (currents over ``I_ref``, :math:`U_{diff}^{0DC}` over ``U_ref``,
@@ -85,10 +85,10 @@ from mmcsim.refcalc.vertical import (
     _EA,
     CLIP,
     _build_matrix,
-    _method_ac_power,
     _sc,
     _sf,
     _smallest_eig_gram,
+    _unit_current_powers,
     vertical_power_phase,
 )
 
@@ -1164,14 +1164,13 @@ def _method5_impl(
             cs0 = cs1 = cs2 = cs3 = cs4 = cmax = 0.0
     # ---- effective voltages from the Method-4 model on unit currents (I_sum+ = 1 and j):
     # P^k = -2 Re(E^k conj I^k) - 2 U0 I_dc^k, so -2 E^k = e^{j alpha_k} (P(1) + j P(j)).
-    _method_ac_power(4, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, 1.0 + 0.0j, 0.0j, wk)
+    _unit_current_powers(4, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, wk, 0, wk, 3)
     p1a = wk[0]
     p1b = wk[1]
     p1c = wk[2]
-    _method_ac_power(4, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, 1.0j, 0.0j, wk)
-    pja = wk[0]
-    pjb = wk[1]
-    pjc = wk[2]
+    pja = wk[3]
+    pjb = wk[4]
+    pjc = wk[5]
     sa = i_ref / s_ref
     sc = u_ref / s_ref
     smax = 0.0
@@ -1439,11 +1438,17 @@ def _method5_impl(
     # the slack is relative to the problem's current scale: the largest limit, or the
     # largest phase current where that is smaller (a very large limit on one phase must not
     # widen the slack of the others)
-    a0 = abs(phase_phasor(Ip, In, 0))
-    a1 = abs(phase_phasor(Ip, In, 1))
-    a2 = abs(phase_phasor(Ip, In, 2))
-    rmx = min(max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]), max(a0, a1, a2))
-    for k in range(3):
+    # (the fast path needs none: its phase currents are the ones the inside check accepted, up
+    # to the rounding of the sequence transform, 1e-16 of the 1e-9 slack; skipping it there is
+    # 11 % of the kernel's instructions on typical points)
+    nk = 0 if status == STATUS_FAST else 3
+    a0 = a1 = a2 = rmx = 0.0
+    if nk > 0:
+        a0 = abs(phase_phasor(Ip, In, 0))
+        a1 = abs(phase_phasor(Ip, In, 1))
+        a2 = abs(phase_phasor(Ip, In, 2))
+        rmx = min(max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]), max(a0, a1, a2))
+    for k in range(nk):
         a = a0 if k == 0 else (a1 if k == 1 else a2)
         rk = wk[_RHO + k]
         if a > rk + 1e-9 * rmx:

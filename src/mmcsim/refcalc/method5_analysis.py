@@ -10,7 +10,7 @@ import numpy as np
 
 from mmcsim.refcalc.method5 import SCALE_PU
 from mmcsim.refcalc.sequences import abc_to_seq, phase_phasor
-from mmcsim.refcalc.vertical import _EA, _build_matrix, _method_ac_power
+from mmcsim.refcalc.vertical import _EA, _build_matrix, _unit_current_powers
 
 #: Voltage model -> vertical-module method whose 3x4 (all four AC unknowns) map it uses.
 MODELS = {"grid": 1, "diff": 3, "method4": 4}
@@ -35,12 +35,10 @@ def effective_voltage(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex
     (E_p, E_n) : tuple of complex
         Positive and negative sequence of :math:`E^k`.
     """
-    p1 = np.empty(3)
-    pj = np.empty(3)
+    p = np.empty(6)
     args = (0j, 0j, complex(Ud_p), complex(Ud_n), complex(Is_p), complex(Is_n), complex(Z_arm))
-    _method_ac_power(4, *args, 1.0 + 0j, 0j, p1)
-    _method_ac_power(4, *args, 1j, 0j, pj)
-    E = [-0.5 * _EA[k] * complex(p1[k], pj[k]) for k in range(3)]
+    _unit_current_powers(4, *args, p, 0, p, 3)
+    E = [-0.5 * _EA[k] * complex(p[k], p[3 + k]) for k in range(3)]
     ep, en, _ = abc_to_seq(E[0], E[1], E[2])
     return complex(ep), complex(en)
 

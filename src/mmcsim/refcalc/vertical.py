@@ -141,6 +141,42 @@ def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, 
         P[k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
 
 
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P1, o1, Pj, oj):
+    """:func:`_method_ac_power` at I_sum+ = 1 and at I_sum+ = j, in one pass.
+
+    Written to ``P1[o1:o1+3]`` and ``Pj[oj:oj+3]``.
+
+    The power each phase moves per unit of positive-sequence additive current, in phase and in
+    quadrature: the limiter's levers and Method 5's effective voltages are read off it. The
+    phase voltage and grid current are formed once for both; every value is computed by the
+    same operations as two calls of :func:`_method_ac_power` (bit for bit, tested).
+    """
+    if method == 0 or method == 1:
+        Vp = Ug_p
+        Vn = Ug_n
+    else:
+        Vp = Ud_p
+        Vn = Ud_n
+    one = 1.0 + 0.0j
+    zero = 0.0j
+    for k in range(3):
+        e = _EA[k]
+        ec = e.conjugate()
+        V = Vp * e + Vn * ec
+        Isk = Is_p * e + Is_n * ec
+        for h in range(2):
+            Isumk = (one if h == 0 else 1.0j) * e + zero * ec
+            if method == 4:
+                Usumk = -2.0 * Z_arm * Isumk
+            else:
+                Usumk = 0.0j
+            if h == 0:
+                P1[o1 + k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
+            else:
+                Pj[oj + k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
+
+
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     """Fill the 3x4 matrix M from the identity on unit unknowns.
