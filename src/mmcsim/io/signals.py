@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from mmcsim.io._chunks import check_rate, n_resampled
 from mmcsim.io.dataset import as_dataset
 
 #: Signals exported when none are chosen (grid voltages and currents, arm currents, DC current).
@@ -221,12 +222,9 @@ def resample(
     """
     t = np.asarray(t, float)
     values = np.atleast_2d(np.asarray(values, float))
-    if rate is None:
+    check_rate(rate)
+    if rate is None or t.size < 2:
         return t, values
-    if not (np.isfinite(rate) and rate > 0):
-        raise ValueError(f"parameter 'rate' = {rate!r} is not allowed: must be a number > 0 Hz")
-    if t.size < 2:
-        return t, values
-    n = int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1
+    n = n_resampled(t, rate)  # the one sample count, shared with the streamed exports
     tn = t[0] + np.arange(n) / rate
     return tn, np.vstack([np.interp(tn, t, v) for v in values])
