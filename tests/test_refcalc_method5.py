@@ -415,6 +415,56 @@ def test_proximal_kernel_agrees_with_cvxpy():
     assert viol < 1e-8, viol
 
 
+@pytest.mark.slow
+def test_proximal_kernel_at_the_controllers_weight_on_random_points(capsys):
+    """The controller's kernel (rho = proximal_weight at the rated point, 0.041) on 3000 random
+    points (seed 5, 10 % exactly singular, zero limits included) with random centres: never
+    at the iteration cap, never above Clarabel's answer made feasible by more than 1e-6
+    (measured 1.9e-9), limits held (2e-12). About 45 s."""
+    cp = pytest.importorskip("cvxpy")
+    from method5_reference import feasible_projection, phase_maps
+
+    s = method5_scale()
+    rho = proximal_weight(0.95 * 1000e6 / (3 * 640e3), s, 200.0, 1e-4)
+    rng = np.random.default_rng(99)
+    sc = SCALE_PU
+    worst, viol, status = -np.inf, 0.0, []
+    for op, P, idc, Im, U0 in random_points(3000, seed=5, singular_fraction=0.1):
+        xs = rng.normal(size=5) * 0.3
+        o = _prox(op, P, idc, Im, U0, np.r_[xs[:4] * sc[0], xs[4] * sc[1]], rho)
+        status.append(int(o[14]))
+        x = np.r_[o[0:4] / sc[0], o[8] / sc[1]]
+        A = method5_matrix(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], idc, sc)
+        b = np.asarray(P, float) / sc[2]
+        lim = np.asarray(Im, float) / sc[0]
+        uh = U0 / sc[1]
+
+        def f(z, A=A, b=b, xs=xs):
+            return (0.5 * np.sum((A @ z - b) ** 2) + 0.5 * sc[3] * z @ z
+                    + 0.5 * rho * np.sum((z - xs) ** 2))
+
+        z = cp.Variable(5)
+        cons = [cp.norm(Lk @ z[:4]) <= r for Lk, r in zip(phase_maps(), lim, strict=True)]
+        cons.append(cp.abs(z[4]) <= uh)
+        cp.Problem(cp.Minimize(0.5 * cp.sum_squares(A @ z - b) + 0.5 * sc[3] * cp.sum_squares(z)
+                               + 0.5 * rho * cp.sum_squares(z - xs)), cons).solve(
+            solver="CLARABEL")
+        fr = f(feasible_projection(np.asarray(z.value), lim, uh))
+        worst = max(worst, (f(x) - fr) / max(abs(fr), 1e-300))
+        viol = max(viol, max([np.linalg.norm(Lk @ x[:4]) - r
+                              for Lk, r in zip(phase_maps(), lim, strict=True)]
+                             + [abs(x[4]) - uh]))
+    st = np.array(status)
+    with capsys.disabled():
+        print(f"\nproximal kernel, rho = {rho:.4f}, 3000 points: fast {np.mean(st == 0):.1%}, "
+              f"Newton {np.mean(st == 1):.1%}, interior point {np.mean(st == 4):.1%}, cap "
+              f"{np.mean(st == STATUS_CAP):.1%}; worst objective above the feasible reference "
+              f"{worst:.1e}, worst violation {viol:.1e}")
+    assert not (st == STATUS_CAP).any()
+    assert worst < 1e-6
+    assert viol < 1e-8
+
+
 def test_proximal_weight_rule():
     """rho = sigma_u^2 / (2 pi f_cc T): U_diff^0DC's direction at the rated DC current follows
     within the additive current loop's time constant (0.041 for Table II, docs/theory.md 12.7)."""
