@@ -458,3 +458,30 @@ def test_property_finite_and_bounded(kind, sag_type, V, phase):
     out = np.empty(3)
     grid_voltage_abc(tab, 3.0, OMEGA, out)
     assert np.isfinite(out).all() and np.all(np.abs(out) <= 2 * math.sqrt(2) * U_BASE_PHASE)
+
+
+def test_cached_grid_voltage_is_the_uncached_one_bit_for_bit():
+    """The engine's segment cache (faults.schedule.grid_voltage_abc_cached) returns exactly
+    grid_voltage_abc_rot, at the switching instants, on either side of them, before the
+    first row and after the last, for times in any order (the cache refills itself)."""
+    from mmcsim.faults.schedule import (
+        GRID_CACHE_SIZE,
+        grid_voltage_abc_cached,
+        grid_voltage_abc_rot,
+    )
+
+    tab = GridSchedule([BollenSag("E", 0.3, "b", t_start=2.0, t_clear=5.0)]).voltage_table()
+    cache = np.zeros(GRID_CACHE_SIZE)
+    a, b = np.empty(3), np.empty(3)
+    rng = np.random.default_rng(2)
+    times = [2.0, 5.0, np.nextafter(2.0, 0), np.nextafter(5.0, 0), -1.0, 0.0, 9.0, 1e9]
+    times += list(np.sort(rng.uniform(-0.5, 7.5, 300))) + list(rng.uniform(-0.5, 7.5, 300))
+    for t in times:
+        c, s = math.cos(OMEGA * t), math.sin(OMEGA * t)
+        grid_voltage_abc_rot(tab, t, c, s, a)
+        grid_voltage_abc_cached(tab, t, c, s, cache, b)
+        assert np.array_equal(a, b), t
+    cache[:] = np.nan  # an unset cache refills too
+    grid_voltage_abc_cached(tab, 3.0, 1.0, 0.0, cache, b)
+    grid_voltage_abc_rot(tab, 3.0, 1.0, 0.0, a)
+    assert np.array_equal(a, b)

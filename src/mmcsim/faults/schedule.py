@@ -291,6 +291,54 @@ def grid_voltage_abc_rot(schedule, t, cos_wt, sin_wt, out3):
     out3[2] = phasor_to_inst_rot(uc, cos_wt, sin_wt)
 
 
+#: Length of the cache of :func:`grid_voltage_abc_cached`.
+GRID_CACHE_SIZE = 8
+
+
+@njit(cache=True, _nrt=False)
+def grid_voltage_abc_cached(schedule, t, cos_wt, sin_wt, cache, out3):
+    """:func:`grid_voltage_abc_rot` with the phase phasors of the active segment cached.
+
+    The table is piecewise constant, so the phase phasors only change when ``t`` leaves the
+    segment they were computed for; the engine evaluates the grid at three stage times per
+    plant step and would otherwise look the segment up and transform its sequence phasors
+    three times. The values are those of :func:`grid_voltage_abc_rot`, bit for bit (the same
+    row, the same transform; tested).
+
+    Parameters
+    ----------
+    schedule : ndarray
+        Voltage table, shape ``(n, 7)``.
+    t : float
+        Time in s.
+    cos_wt, sin_wt : float
+        cos(omega t) and sin(omega t).
+    cache : ndarray
+        Shape ``(GRID_CACHE_SIZE,)``: ``[t_lo, t_hi, Re u_a, Im u_a, Re u_b, Im u_b, Re u_c,
+        Im u_c]``, valid for ``t_lo <= t < t_hi``; all zeros (or NaN) means empty.
+    out3 : ndarray
+        Output, shape ``(3,)``: ``u_a, u_b, u_c`` in V.
+    """
+    if not (cache[0] <= t < cache[1]):
+        i = segment_index(schedule, t)
+        up = complex(schedule[i, 1], schedule[i, 2])
+        un = complex(schedule[i, 3], schedule[i, 4])
+        u0 = complex(schedule[i, 5], schedule[i, 6])
+        ua, ub, uc = seq_to_abc(up, un, u0)
+        # row i is active from its t_from (row 0: from -inf) to the next row's t_from
+        cache[0] = schedule[i, 0] if i > 0 else -math.inf
+        cache[1] = schedule[i + 1, 0] if i + 1 < schedule.shape[0] else math.inf
+        cache[2] = ua.real
+        cache[3] = ua.imag
+        cache[4] = ub.real
+        cache[5] = ub.imag
+        cache[6] = uc.real
+        cache[7] = uc.imag
+    out3[0] = phasor_to_inst_rot(complex(cache[2], cache[3]), cos_wt, sin_wt)
+    out3[1] = phasor_to_inst_rot(complex(cache[4], cache[5]), cos_wt, sin_wt)
+    out3[2] = phasor_to_inst_rot(complex(cache[6], cache[7]), cos_wt, sin_wt)
+
+
 @njit(cache=True, _nrt=False)
 def frt_current_at(frt, t):
     """Prescribed ``I_s+`` (pu) at time ``t``; NaN (real and imaginary) if none.

@@ -32,7 +32,7 @@ from numba import njit
 from mmcsim._jitcache import invalidate_stale
 from mmcsim.control.interface import control_step
 from mmcsim.control.signals import CONTROL_OUTPUT
-from mmcsim.faults.schedule import grid_voltage_abc_rot
+from mmcsim.faults.schedule import GRID_CACHE_SIZE, grid_voltage_abc_cached, grid_voltage_abc_rot
 from mmcsim.plant.model import (
     plant_balance,
     plant_insert,
@@ -84,6 +84,8 @@ LOOP_STATE = Record("loop state", [
     Var("ug0", "V", "scratch: grid voltages at t", (3,)),
     Var("ug1", "V", "scratch: grid voltages at t + dt/2", (3,)),
     Var("ug2", "V", "scratch: grid voltages at t + dt", (3,)),
+    Var("ug_cache", "", "the active grid segment's phase phasors and time span "
+        "(faults.schedule.grid_voltage_abc_cached; zeros: empty)", (GRID_CACHE_SIZE,)),
 ], doc="state the compiled loop carries from one step (and chunk) to the next")
 
 
@@ -182,7 +184,7 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         s1 = s0 * ch + c0 * sh
         c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
         s2 = s1 * ch + c1 * sh
-        grid_voltage_abc_rot(sched, t, c0, s0, ls.ug0)
+        grid_voltage_abc_cached(sched, t, c0, s0, ls.ug_cache, ls.ug0)
         sampled = step % cfg.ctrl_every == 0
         # 1. sample, control, hold
         if sampled:
@@ -199,8 +201,8 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         if ls.code != COMPLETED:
             break
         # 5. integrate
-        grid_voltage_abc_rot(sched, t + 0.5 * dt, c1, s1, ls.ug1)
-        grid_voltage_abc_rot(sched, t + dt, c2, s2, ls.ug2)
+        grid_voltage_abc_cached(sched, t + 0.5 * dt, c1, s1, ls.ug_cache, ls.ug1)
+        grid_voltage_abc_cached(sched, t + dt, c2, s2, ls.ug_cache, ls.ug2)
         ok = plant_step(plant, ls.ug0, ls.ug1, ls.ug2, dt, cfg.i_abort, cfg.v_abort)
         step += 1
         if not ok:
