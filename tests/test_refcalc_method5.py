@@ -373,44 +373,53 @@ def test_proximal_kernel_with_zero_weight_is_method5_core_bit_for_bit():
         assert np.array_equal(ref, got)
 
 
+def _prox_check(op, P, idc, Im, U0, xs, rho):
+    """The proximal kernel at centre ``xs`` (scaled units) against Clarabel on the same problem.
+
+    Returns (status, objective gap, worst violation): the gap is the kernel's objective minus
+    Clarabel's answer's (made feasible when ``feasible``; relative), so a correct kernel is
+    never above it beyond Clarabel's tolerance.
+    """
+    import cvxpy as cp
+    from method5_reference import feasible_projection, phase_maps
+
+    sc = SCALE_PU
+    o = _prox(op, P, idc, Im, U0, np.r_[xs[:4] * sc[0], xs[4] * sc[1]], rho)
+    x = np.r_[o[0:4] / sc[0], o[8] / sc[1]]
+    A = method5_matrix(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], idc, sc)
+    b = np.asarray(P, float) / sc[2]
+    lim = np.broadcast_to(np.asarray(Im, float), (3,)) / sc[0]
+    uh = U0 / sc[1]
+
+    def f(z):
+        return (0.5 * np.sum((A @ z - b) ** 2) + 0.5 * sc[3] * z @ z
+                + 0.5 * rho * np.sum((z - xs) ** 2))
+
+    z = cp.Variable(5)
+    cons = [cp.norm(Lk @ z[:4]) <= r for Lk, r in zip(phase_maps(), lim, strict=True)]
+    cons.append(cp.abs(z[4]) <= uh)
+    cp.Problem(cp.Minimize(0.5 * cp.sum_squares(A @ z - b) + 0.5 * sc[3] * cp.sum_squares(z)
+                           + 0.5 * rho * cp.sum_squares(z - xs)), cons).solve(solver="CLARABEL")
+    fr = f(feasible_projection(np.asarray(z.value), lim, uh))
+    viol = max([np.linalg.norm(Lk @ x[:4]) - r for Lk, r in zip(phase_maps(), lim, strict=True)]
+               + [abs(x[4]) - uh])
+    return int(o[14]), (f(x) - fr) / max(abs(fr), 1e-300), viol
+
+
 def test_proximal_kernel_agrees_with_cvxpy():
     """min 1/2|Ax-b|^2 + eps/2|x|^2 + rho/2|x-x_p|^2 over the limits, against Clarabel.
 
     Includes the exactly singular points of Methods 0-5 and U+ = U- = 0 with I_dc = 0 (no
     authority: the answer is the centre's projection on the limits).
     """
-    cp = pytest.importorskip("cvxpy")
-    from method5_reference import phase_maps
-
+    pytest.importorskip("cvxpy")
     rng = np.random.default_rng(7)
-    sc = SCALE_PU
-    worst, viol = 0.0, 0.0
+    worst, viol = -np.inf, 0.0
     for op, P, idc, Im, U0 in _prox_points():
         xs = rng.normal(size=5) * 0.3  # centre, scaled units
-        xp = np.r_[xs[:4] * sc[0], xs[4] * sc[1]]
         rho = 10.0 ** rng.uniform(-3.0, 1.0)
-        o = _prox(op, P, idc, Im, U0, xp, rho)
-        x = np.r_[o[0:4] / sc[0], o[8] / sc[1]]
-        A = method5_matrix(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], idc, sc)
-        b = np.asarray(P, float) / sc[2]
-        lim = np.broadcast_to(np.asarray(Im, float), (3,)) / sc[0]
-        uh = U0 / sc[1]
-
-        def f(z, A=A, b=b, xs=xs, rho=rho):
-            return (0.5 * np.sum((A @ z - b) ** 2) + 0.5 * sc[3] * z @ z
-                    + 0.5 * rho * np.sum((z - xs) ** 2))
-
-        z = cp.Variable(5)
-        cons = [cp.norm(Lk @ z[:4]) <= r for Lk, r in zip(phase_maps(), lim, strict=True)]
-        cons.append(cp.abs(z[4]) <= uh)
-        cp.Problem(cp.Minimize(0.5 * cp.sum_squares(A @ z - b) + 0.5 * sc[3] * cp.sum_squares(z)
-                               + 0.5 * rho * cp.sum_squares(z - xs)), cons).solve(
-            solver="CLARABEL")
-        fr = f(np.asarray(z.value))
-        worst = max(worst, (f(x) - fr) / max(abs(fr), 1e-300))
-        viol = max(viol, max([np.linalg.norm(Lk @ x[:4]) - r
-                              for Lk, r in zip(phase_maps(), lim, strict=True)]
-                             + [abs(x[4]) - uh]))
+        _, gap, v = _prox_check(op, P, idc, Im, U0, xs, rho)
+        worst, viol = max(worst, gap), max(viol, v)
     assert worst < 1e-6, worst
     assert viol < 1e-8, viol
 
@@ -421,39 +430,14 @@ def test_proximal_kernel_at_the_controllers_weight_on_random_points(capsys):
     points (seed 5, 10 % exactly singular, zero limits included) with random centres: never
     at the iteration cap, never above Clarabel's answer made feasible by more than 1e-6
     (measured 1.9e-9), limits held (2e-12). About 45 s."""
-    cp = pytest.importorskip("cvxpy")
-    from method5_reference import feasible_projection, phase_maps
-
-    s = method5_scale()
-    rho = proximal_weight(0.95 * 1000e6 / (3 * 640e3), s, 200.0, 1e-4)
+    pytest.importorskip("cvxpy")
+    rho = proximal_weight(0.95 * 1000e6 / (3 * 640e3), method5_scale(), 200.0, 1e-4)
     rng = np.random.default_rng(99)
-    sc = SCALE_PU
     worst, viol, status = -np.inf, 0.0, []
     for op, P, idc, Im, U0 in random_points(3000, seed=5, singular_fraction=0.1):
-        xs = rng.normal(size=5) * 0.3
-        o = _prox(op, P, idc, Im, U0, np.r_[xs[:4] * sc[0], xs[4] * sc[1]], rho)
-        status.append(int(o[14]))
-        x = np.r_[o[0:4] / sc[0], o[8] / sc[1]]
-        A = method5_matrix(op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"], op["Z_arm"], idc, sc)
-        b = np.asarray(P, float) / sc[2]
-        lim = np.asarray(Im, float) / sc[0]
-        uh = U0 / sc[1]
-
-        def f(z, A=A, b=b, xs=xs):
-            return (0.5 * np.sum((A @ z - b) ** 2) + 0.5 * sc[3] * z @ z
-                    + 0.5 * rho * np.sum((z - xs) ** 2))
-
-        z = cp.Variable(5)
-        cons = [cp.norm(Lk @ z[:4]) <= r for Lk, r in zip(phase_maps(), lim, strict=True)]
-        cons.append(cp.abs(z[4]) <= uh)
-        cp.Problem(cp.Minimize(0.5 * cp.sum_squares(A @ z - b) + 0.5 * sc[3] * cp.sum_squares(z)
-                               + 0.5 * rho * cp.sum_squares(z - xs)), cons).solve(
-            solver="CLARABEL")
-        fr = f(feasible_projection(np.asarray(z.value), lim, uh))
-        worst = max(worst, (f(x) - fr) / max(abs(fr), 1e-300))
-        viol = max(viol, max([np.linalg.norm(Lk @ x[:4]) - r
-                              for Lk, r in zip(phase_maps(), lim, strict=True)]
-                             + [abs(x[4]) - uh]))
+        st_, gap, v = _prox_check(op, P, idc, Im, U0, rng.normal(size=5) * 0.3, rho)
+        status.append(st_)
+        worst, viol = max(worst, gap), max(viol, v)
     st = np.array(status)
     with capsys.disabled():
         print(f"\nproximal kernel, rho = {rho:.4f}, 3000 points: fast {np.mean(st == 0):.1%}, "

@@ -887,16 +887,23 @@ POLISH_ITER = 4
 POLISH_ACTIVE = 1e-4
 
 
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _phase_current(wk, xo, k):
+    """Phase k's additive current (Re, Im) = L_k x for x at wk[xo:xo+5]."""
+    ix = 0.0
+    iy = 0.0
+    for j in range(4):
+        ix += _lrow(k, 0, j) * wk[xo + j]
+        iy += _lrow(k, 1, j) * wk[xo + j]
+    return ix, iy
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _primal_obj(wk, xo, mu):
     """F(x) = 1/2 ||A x - b||^2 + mu/2 ||x - c||^2 (normalised) for x at wk[xo:xo+5]."""
     f = 0.0
     for k in range(3):
-        ix = 0.0
-        iy = 0.0
-        for j in range(4):
-            ix += _lrow(k, 0, j) * wk[xo + j]
-            iy += _lrow(k, 1, j) * wk[xo + j]
+        ix, iy = _phase_current(wk, xo, k)
         r = wk[_B + k] - (wk[_AX + k] * ix + wk[_AY + k] * iy + wk[_C + k] * wk[xo + 4])
         f += 0.5 * r * r
     for j in range(5):
@@ -953,11 +960,7 @@ def _ipm_polish(wk, Uh, mu):
         wk[_PX + j] = wk[_X + j]
     na = 0
     for k in range(3):
-        ix = 0.0
-        iy = 0.0
-        for j in range(4):
-            ix += _lrow(k, 0, j) * wk[_X + j]
-            iy += _lrow(k, 1, j) * wk[_X + j]
+        ix, iy = _phase_current(wk, _X, k)
         rk = wk[_RHO + k]
         wk[_PA + k] = 0.0
         wk[_PL + k] = 0.0
@@ -990,11 +993,7 @@ def _ipm_polish(wk, Uh, mu):
             if wk[_PA + k] == 0.0:
                 continue
             lam = wk[_PL + k]
-            ix = 0.0
-            iy = 0.0
-            for j in range(4):
-                ix += _lrow(k, 0, j) * wk[_PX + j]
-                iy += _lrow(k, 1, j) * wk[_PX + j]
+            ix, iy = _phase_current(wk, _PX, k)
             for i in range(min(nv, 4)):
                 dxi = _lrow(k, 0, i) * ix + _lrow(k, 1, i) * iy  # (D_k x)_i = L_k^T (L_k x)
                 wk[_PT + i * w + n] -= lam * dxi
@@ -1023,11 +1022,7 @@ def _ipm_polish(wk, Uh, mu):
     for k in range(3):
         if wk[_PA + k] != 0.0 and not wk[_PL + k] >= 0.0:
             return 0
-        ix = 0.0
-        iy = 0.0
-        for j in range(4):
-            ix += _lrow(k, 0, j) * wk[_PX + j]
-            iy += _lrow(k, 1, j) * wk[_PX + j]
+        ix, iy = _phase_current(wk, _PX, k)
         if not math.hypot(ix, iy) <= wk[_RHO + k] * (1.0 + 1e-12):
             return 0
     if not abs(wk[_PX + 4]) <= Uh:
@@ -1044,6 +1039,18 @@ def _ipm_polish(wk, Uh, mu):
     for j in range(5):
         wk[_X + j] = wk[_PX + j]
     return 1 if dlast <= 1e-10 else 2
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _add_phase(k, px, py, ipx, ipy, inx, iny):
+    """Add phase k's current px + j py to the sequence sums; returns the four updated sums.
+
+    I+ = 1/3 sum_k i^k e^{-j alpha_k}, I- = 1/3 sum_k i^k e^{+j alpha_k}.
+    """
+    er = _EA[k].real
+    ei = _EA[k].imag
+    return (ipx + (px * er + py * ei) / 3.0, ipy + (py * er - px * ei) / 3.0,
+            inx + (px * er - py * ei) / 3.0, iny + (py * er + px * ei) / 3.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1380,19 +1387,12 @@ def _method5_impl(
                     0.5 * (wk[_CEN + 2 * kj] - wk[_CEN + 2 * kl]),
                     0.5 * (wk[_CEN + 2 * kj + 1] - wk[_CEN + 2 * kl + 1]),
                     wk[_CEN + 6], min(wk[_RHO + kj], wk[_RHO + kl]), Uh, muh)
-                # i^kj = w, i^kl = -w: I+ = 1/3 sum_k i^k e^{-j alpha_k}, I- with e^{+j alpha_k}
+                # i^kj = w, i^kl = -w
                 for k in range(3):
                     if k == kz:
                         continue
                     sg = 1.0 if k == kj else -1.0
-                    px = sg * w0
-                    py = sg * w1
-                    er = _EA[k].real
-                    ei = _EA[k].imag
-                    ipx += (px * er + py * ei) / 3.0
-                    ipy += (py * er - px * ei) / 3.0
-                    inx += (px * er - py * ei) / 3.0
-                    iny += (py * er + px * ei) / 3.0
+                    ipx, ipy, inx, iny = _add_phase(k, sg * w0, sg * w1, ipx, ipy, inx, iny)
             u = min(max(u, -Uh), Uh)
     if not inside and not reduced:
         status, iters = _newton(wk, Uh, muh)
@@ -1423,13 +1423,7 @@ def _method5_impl(
             vx = wk[_CEN + 2 * k] + 3.0 * (wk[_W + k] * wk[_AX + k] + wk[_W + 3])
             vy = wk[_CEN + 2 * k + 1] + 3.0 * (wk[_W + k] * wk[_AY + k] + wk[_W + 4])
             px, py, _f, _h = _disk(vx, vy, wk[_RHO + k])
-            # I+ = 1/3 sum_k i^k e^{-j alpha_k}, I- = 1/3 sum_k i^k e^{+j alpha_k}
-            er = _EA[k].real
-            ei = _EA[k].imag
-            ipx += (px * er + py * ei) / 3.0
-            ipy += (py * er - px * ei) / 3.0
-            inx += (px * er - py * ei) / 3.0
-            iny += (py * er + px * ei) / 3.0
+            ipx, ipy, inx, iny = _add_phase(k, px, py, ipx, ipy, inx, iny)
     Ip = complex(ipx, ipy)
     In = complex(inx, iny)
     # guard: dropping the (tolerance-sized) zero-sequence part may move a phase past its limit
