@@ -202,3 +202,16 @@ def test_stale_numba_caches_are_invalidated(tmp_path):
     f = copy / "control" / "controller.py"
     f.write_text(f.read_text() + "\n# edited\n")
     assert _jitcache.source_fingerprint(copy) != _jitcache.source_fingerprint()
+
+
+def test_the_reference_library_guards_its_own_caches():
+    """Importing mmcsim.refcalc alone (no engine) also checks the fingerprint, with a stamp of
+    its own beside the refcalc caches (an edit of one refcalc file once left another file's
+    cached kernel running an old constant in a refcalc-only script)."""
+    from mmcsim import _jitcache
+    from mmcsim.refcalc import method5_core
+    from mmcsim.sim.kernel import run_loop
+
+    stamp = Path(method5_core._cache.cache_path) / _jitcache._STAMP
+    assert stamp.read_text().strip() == _jitcache.source_fingerprint()
+    assert Path(method5_core._cache.cache_path) != Path(run_loop._cache.cache_path)

@@ -1,5 +1,6 @@
 """AC additive current reference calculation (paper Sections IV-V) and sequence tools."""
 
+from mmcsim._jitcache import invalidate_stale as _invalidate_stale
 from mmcsim.refcalc.method5 import (
     METHOD5_NAME,
     OUT5_SIZE,
@@ -45,6 +46,13 @@ from mmcsim.refcalc.vertical import METHOD_NAMES as _PAPER_METHOD_NAMES
 #: Every reference method: the paper's 0-4 (:mod:`mmcsim.refcalc.vertical`) and the joint
 #: allocation 5 (:mod:`mmcsim.refcalc.method5`, not in the paper).
 METHOD_NAMES = {**_PAPER_METHOD_NAMES, 5: METHOD5_NAME}
+
+# numba keys a cached kernel on its own file only, and Method 5's kernel freezes constants and
+# inlines helpers of other refcalc files: an edit of method5_zero_phase's threshold once left
+# the cached kernel running the old value in a refcalc-only script. The engine's guard runs
+# only when the engine is imported, so the library guards itself too (its own stamp, beside
+# the refcalc caches).
+_invalidate_stale(method5_core)
 
 __all__ = [
     "METHOD5_NAME",

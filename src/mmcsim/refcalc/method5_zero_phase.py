@@ -43,10 +43,12 @@ from numba import njit
 #: A phase limit at or below this fraction of the largest phase limit counts as zero (the
 #: phase then carries no current). The interior point keeps 1e-10 of the largest limit as the
 #: interior of such a cone and meets ill-conditioned scalings there (the 10^4-point check
-#: ended at its iteration cap at 161 of 486 points with an exactly zero limit); between 1e-9
-#: and 1e-6 of the largest limit the general solver measured 3 cap points of 486 at 1e-9 and
-#: none at 1e-6 (docs/theory.md §12.4). Treating a limit of at most 1e-9 of the largest as zero
-#: changes the allowed current by that much, far below the model's accuracy.
+#: ended at its iteration cap at 161 of 486 points with an exactly zero limit). Treating a
+#: limit of at most 1e-9 of the largest as zero changes the allowed current by that much, far
+#: below the model's accuracy. Just above it the general solvers can still end at their cap
+#: (3 of 486 points with the limit at 1e-9 pu, none from 1e-8 pu); 1e-7 was tried and rejected:
+#: dropping that much current costs more accuracy on nearly deliverable points (up to 5.9e-4
+#: of the squared residual) than the caps it removes (docs/theory.md §12.4).
 ZERO_LIMIT_REL = 1e-9
 #: In the kernel's normalised units (largest entry of the matrix 1, largest requested power 1),
 #: a limit at or below this moves at most ~1e-12 of the request: it counts as zero whatever
