@@ -323,6 +323,11 @@ cplx = st.one_of(st.complex_numbers(max_magnitude=1e4, allow_nan=False, allow_in
          Z=0j, P=[9.929842043618434e-81, 808818.3355010706, 502117.8725034648],
          Idc=[267194.5274584228, -212051.84546684893, 2.410266132966366e-305], U0=-999999.0,
          Imax=24.38874409929848, same=False)
+# found by this test in CI: a request of 7e-291 in a singular direction gave phase currents of
+# 1e-291 whose squares underflowed, so the zero limit did not act
+@example(method=0, Ugp=0.5 + 0j, Ugn=-0.5 + 0j, Udp=0j, Udn=0j, Isp=0j, Isn=0j, Z=0j,
+         P=[1.0, 0.0, 7.205374863081551e-291], Idc=[0.0, 0.0, 0.0], U0=0.0, Imax=0.0,
+         same=False)
 def test_property_finite_and_within_limit(method, Ugp, Ugn, Udp, Udn, Isp, Isn, Z, P, Idc, U0,
                                           Imax, same):
     if same:  # exactly singular voltage sets for Methods 0-3

@@ -587,17 +587,31 @@ def _norm3(b, bmax):
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _peak_phase_current(x0, x1, x2, x3):
-    """max_k |I_sum^k| for I_sum^- = x0 + j x1, I_sum^+ = x2 + j x3."""
+    """max_k |I_sum^k| for I_sum^- = x0 + j x1, I_sum^+ = x2 + j x3.
+
+    The squares are used where they can neither overflow nor underflow; outside that range
+    (found by the property test in CI: phase currents of 1e-291 squared to 0, so that a zero
+    limit did not act) the magnitudes are taken with ``abs`` (hypot), as in the limiter's
+    ``_mag``.
+    """
     Ip = complex(x2, x3)
     In = complex(x0, x1)
     pk2 = 0.0
+    m = 0.0
     for k in range(3):
         e = _EA[k]
         z = Ip * e + In * e.conjugate()
         a2 = z.real * z.real + z.imag * z.imag
         if a2 > pk2:
             pk2 = a2
-    return math.sqrt(pk2)
+        m = max(m, abs(z.real), abs(z.imag))
+    if 1e-150 < m < 1e150 or m == 0.0:
+        return math.sqrt(pk2)
+    pk = 0.0
+    for k in range(3):
+        e = _EA[k]
+        pk = max(pk, abs(Ip * e + In * e.conjugate()))
+    return pk
 
 
 # --------------------------------------------------------------------------------------------
