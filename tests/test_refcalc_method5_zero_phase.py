@@ -170,3 +170,17 @@ def test_unit_current_powers_are_two_calls_of_the_identity_bit_for_bit():
             p = np.full(8, np.nan)
             _unit_current_powers(m, *args, p, 1, p, 5)
             assert np.array_equal(p[1:4], a) and np.array_equal(p[5:8], b)
+
+
+def test_tiny_currents_respect_a_zero_limit():
+    """Requests of 1e-150 ... 1e-300 (whose currents' squares underflow in SI-like units) with
+    a zero limit on phase a and 1e-170 on the others: every limit holds. The kernel normalises
+    the request, so this passes with or without the fast path's small-limit guard (a search
+    over 3000 random points with one request component scaled to 1e-160 ... 1e-300 found no
+    violation without it either); it guards the scale invariance the normalisation gives."""
+    op, P, idc, Im, U0 = random_points(1, seed=4)[0]
+    for scale in (1e-150, 1e-160, 1e-200, 1e-300):
+        r = _solve(op, np.array([1.0, 0.0, 0.0]) * scale, idc, np.array([0.0, 1e-170, 1e-170]),
+                   U0)
+        for k, e in enumerate(_E):
+            assert abs(r.I_sum_p * e + r.I_sum_n / e) <= [0.0, 1e-170, 1e-170][k] * (1 + 1e-9)

@@ -1434,8 +1434,10 @@ def _method5_impl(
     # widen the slack of the others)
     # (the fast path needs none: its phase currents are the ones the inside check accepted, up
     # to the rounding of the sequence transform, 1e-16 of the 1e-9 slack; skipping it there is
-    # 11 % of the kernel's instructions on typical points)
-    nk = 0 if status == STATUS_FAST else 3
+    # 11 % of the kernel's instructions on typical points. Not where a limit is below 1e-150:
+    # the inside check's squares may underflow there, and the guard's magnitudes are hypot)
+    small = min(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]) <= 1e-150
+    nk = 0 if (status == STATUS_FAST and not small) else 3
     a0 = a1 = a2 = rmx = 0.0
     if nk > 0:
         a0 = abs(phase_phasor(Ip, In, 0))
