@@ -1350,10 +1350,16 @@ def _method5_impl(
     wk[_W + 4] = n1
     t = wk[_CEN + 6] + m0 * c0 + m1 * c1 + m2 * c2
     inside = abs(t) <= Uh
+    # a phase limit at or below rlim counts as zero (method5_zero_phase); such a phase is
+    # inside only with no current at all (its squares can underflow: a current of 1e-184 once
+    # passed as inside a limit of 1e-205, found by the property test in CI)
+    rlim = max(ZERO_EFFORT, ZERO_LIMIT_REL * max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]))
     for k in range(3):
         vx = wk[_CEN + 2 * k] + 3.0 * (wk[_W + k] * wk[_AX + k] + n0)
         vy = wk[_CEN + 2 * k + 1] + 3.0 * (wk[_W + k] * wk[_AY + k] + n1)
         if vx * vx + vy * vy > wk[_RHO + k] * wk[_RHO + k]:
+            inside = False
+        elif wk[_RHO + k] <= rlim and (vx != 0.0 or vy != 0.0):
             inside = False
     status = STATUS_FAST
     iters = 0
@@ -1363,7 +1369,6 @@ def _method5_impl(
     if not inside:
         # a phase allowed no current (limit <= ZERO_LIMIT_REL of the largest): its cone has no
         # interior, which the general solvers handle badly; the exact reduced problem instead
-        rlim = max(ZERO_EFFORT, ZERO_LIMIT_REL * max(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]))
         nzero = 0
         kz = 0
         for k in range(3):
