@@ -191,6 +191,19 @@ _cplx = st.one_of(
 _f = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
+def _assert_finite_within_limits(out, Im, U0):
+    """The kernel's guarantee for any input: finite outputs, each phase current within its
+    limit plus 1e-9 of the largest (the guard's slack), U_diff^0DC within its bound."""
+    assert np.isfinite(out).all()
+    Im = np.array(Im, float)
+    lim = np.where(np.isnan(Im) | (Im < 0), 0.0, Im)
+    Ip, In = complex(out[0], out[1]), complex(out[2], out[3])
+    for k, e in enumerate([1, np.exp(-2j * np.pi / 3), np.exp(2j * np.pi / 3)]):
+        assert abs(Ip * e + In / e) <= lim[k] * (1 + 1e-9) + 1e-9 * max(lim.max(), 0) + 1e-300
+    u0 = 0.0 if (U0 != U0 or U0 < 0) else U0
+    assert abs(out[8]) <= u0 * (1 + 1e-12)
+
+
 @settings(max_examples=300, deadline=None)
 @given(Ud_p=_cplx, Ud_n=_cplx, Is_p=_cplx, Is_n=_cplx, P=st.lists(_f, min_size=3, max_size=3),
        idc=st.lists(_f, min_size=3, max_size=3), Im=st.lists(_f, min_size=3, max_size=3),
@@ -206,13 +219,7 @@ def test_bounded_and_finite_for_any_input(Ud_p, Ud_n, Is_p, Is_n, P, idc, Im, U0
     Im = np.array(Im)
     method5_reference(0j, 0j, Ud_p, Ud_n, Is_p, Is_n, Z_ARM, np.array(P), np.array(idc), Im,
                       U0, SCALE_PU, out)
-    assert np.isfinite(out).all()
-    lim = np.where(np.isnan(Im) | (Im < 0), 0.0, Im)
-    Ip, In = complex(out[0], out[1]), complex(out[2], out[3])
-    for k, e in enumerate([1, np.exp(-2j * np.pi / 3), np.exp(2j * np.pi / 3)]):
-        assert abs(Ip * e + In / e) <= lim[k] * (1 + 1e-9) + 1e-9 * max(lim.max(), 0) + 1e-300
-    u0 = 0.0 if (U0 != U0 or U0 < 0) else U0
-    assert abs(out[8]) <= u0 * (1 + 1e-12)
+    _assert_finite_within_limits(out, Im, U0)
 
 
 @settings(max_examples=200, deadline=None)
@@ -477,14 +484,7 @@ def test_proximal_kernel_bounded_and_finite_for_any_input(Ud_p, Ud_n, Is_p, Is_n
                                                           U0, xp, rho):
     op = {"Ud_p": Ud_p, "Ud_n": Ud_n, "Is_p": Is_p, "Is_n": Is_n, "Z_arm": Z_ARM}
     out = _prox(op, P, idc, Im, U0, xp, rho)
-    assert np.isfinite(out).all()
-    Im = np.array(Im)
-    lim = np.where(np.isnan(Im) | (Im < 0), 0.0, Im)
-    Ip, In = complex(out[0], out[1]), complex(out[2], out[3])
-    for k, e in enumerate([1, np.exp(-2j * np.pi / 3), np.exp(2j * np.pi / 3)]):
-        assert abs(Ip * e + In / e) <= lim[k] * (1 + 1e-9) + 1e-9 * max(lim.max(), 0) + 1e-300
-    u0 = 0.0 if (U0 != U0 or U0 < 0) else U0
-    assert abs(out[8]) <= u0 * (1 + 1e-12)
+    _assert_finite_within_limits(out, Im, U0)
 
 
 @pytest.mark.parametrize("big", [math.inf, 1e300, 1e100, 1e6])
