@@ -681,33 +681,35 @@ def arms_insert(st, sm, u_ref, i_arm):
     i_arm : ndarray, shape (6,)
         Arm currents in A at the start of the step (choose charging or discharging).
     """
-    N = st.N
-    x, od, S, C = sm.x, sm.order, sm.S, sm.C  # once: each access of a member costs refcounts
-    for j in range(6):
-        uref = u_ref[j]
-        if st.model == AVERAGED:
+    if st.model == AVERAGED:
+        C_arm = st.C_arm
+        for j in range(6):
             vs = st.v_sum[j]
-            m = uref / vs if vs > 0.0 else 0.0
+            m = u_ref[j] / vs if vs > 0.0 else 0.0
             if m < 0.0:
                 m = 0.0
             elif m > 1.0:
                 m = 1.0
             st.m[j] = m
             st.u_arm[j] = m * vs
-            st.S[j] = m * m / st.C_arm
-        else:
-            vbar = st.v_sum[j] / N
-            n = int(math.floor(uref / vbar + 0.5)) if vbar > 0.0 else 0
-            if n < 0:
-                n = 0
-            elif n > N:
-                n = N
-            st.n_ins[j] = n
-            chg = i_arm[j] >= 0.0
-            st.charging[j] = 1 if chg else 0
-            a = 0 if chg else N - n
-            _set_inserted(st, x, od, S, C, j, a, a + n)
-            st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
+            st.S[j] = m * m / C_arm
+        return
+    N = st.N
+    x, od, S, C = sm.x, sm.order, sm.S, sm.C  # once: each access of a member costs refcounts
+    for j in range(6):
+        uref = u_ref[j]
+        vbar = st.v_sum[j] / N
+        n = int(math.floor(uref / vbar + 0.5)) if vbar > 0.0 else 0
+        if n < 0:
+            n = 0
+        elif n > N:
+            n = N
+        st.n_ins[j] = n
+        chg = i_arm[j] >= 0.0
+        st.charging[j] = 1 if chg else 0
+        a = 0 if chg else N - n
+        _set_inserted(st, x, od, S, C, j, a, a + n)
+        st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
 
 
 # ------------------------------------------------------------------------------------------
@@ -730,13 +732,15 @@ def arms_charge(st, sm, q):
     q : ndarray, shape (6,)
         Charge :math:`\int i\,dt` of each arm over the step in C.
     """
+    if st.model == AVERAGED:
+        C_arm = st.C_arm
+        for j in range(6):
+            st.v_sum[j] += st.m[j] * q[j] / C_arm
+        return
     for j in range(6):
-        if st.model == AVERAGED:
-            st.v_sum[j] += st.m[j] * q[j] / st.C_arm
-        else:
-            Q = st.Q[j] + q[j]
-            st.Q[j] = Q
-            st.v_sum[j] = st.v_byp[j] + (st.w_ins[j] + Q * st.S[j])
+        Q = st.Q[j] + q[j]
+        st.Q[j] = Q
+        st.v_sum[j] = st.v_byp[j] + (st.w_ins[j] + Q * st.S[j])
 
 
 # ------------------------------------------------------------------------------------------

@@ -42,7 +42,6 @@ NETWORK_STATE = (
     Var("i_arm", "A", "arm currents (upper a, b, c, lower a, b, c)", (6,)),
     Var("q", "C", "charge int i dt of each arm over the last step", (6,)),
     # integrator scratch (no state is kept in these between steps)
-    Var("b", "", "scratch: right-hand side of the network equations", (10,), dims=("row",)),
     Var("z_i", "A", "scratch: RK4 stage currents", (6,)),
     Var("z_u", "V", "scratch: RK4 stage arm voltages", (6,)),
     Var("k_i", "A/s", "scratch: RK4 stage derivatives of the currents", (4, 6),
@@ -128,9 +127,13 @@ def network_inverse(
     return np.linalg.inv(A)
 
 
-@njit(cache=True, _nrt=False)
-def circuit_rhs(i6, u6, ug3, R6, R_s, R_dc, U_dc, b):
-    """Fill the right-hand side ``b`` (length 10) of the network equations.
+@njit(cache=True, inline="always", _nrt=False)
+def circuit_rhs(i6, u6, ug3, R6, R_s, R_dc, U_dc):
+    """Right-hand side ``b`` of the network equations (its first nine rows).
+
+    ``b[9]`` is always 0 (the neutral equation, sum of di_s = 0 or v_n = 0, has no right-hand
+    side), so it is left out; the nine values are returned as a tuple so that the compiled
+    caller keeps them in registers (inlined).
 
     Parameters
     ----------
@@ -146,30 +149,38 @@ def circuit_rhs(i6, u6, ug3, R6, R_s, R_dc, U_dc, b):
         Phase reactor and DC pole resistances in ohm.
     U_dc : float
         DC source voltage (pole to pole) in V.
-    b : ndarray, shape (10,)
-        Output.
+
+    Returns
+    -------
+    tuple of 9 float
+        ``b[0:9]``: upper arms a, b, c, lower arms a, b, c, AC phases a, b, c.
     """
     ip = i6[0] + i6[1] + i6[2]
     im = i6[3] + i6[4] + i6[5]
-    for k in range(3):
-        b[k] = 0.5 * U_dc - u6[k] - R6[k] * i6[k] - R_dc * ip
-        b[3 + k] = 0.5 * U_dc - u6[3 + k] - R6[3 + k] * i6[3 + k] - R_dc * im
-        b[6 + k] = -R_s * (i6[k] - i6[3 + k]) - ug3[k]
-    b[9] = 0.0
+    hu = 0.5 * U_dc
+    return (hu - u6[0] - R6[0] * i6[0] - R_dc * ip,
+            hu - u6[1] - R6[1] * i6[1] - R_dc * ip,
+            hu - u6[2] - R6[2] * i6[2] - R_dc * ip,
+            hu - u6[3] - R6[3] * i6[3] - R_dc * im,
+            hu - u6[4] - R6[4] * i6[4] - R_dc * im,
+            hu - u6[5] - R6[5] * i6[5] - R_dc * im,
+            -R_s * (i6[0] - i6[3]) - ug3[0],
+            -R_s * (i6[1] - i6[4]) - ug3[1],
+            -R_s * (i6[2] - i6[5]) - ug3[2])
 
 
 @njit(cache=True, inline="always", _nrt=False)
 def circuit_row(Minv, b, r):
     """Row ``r`` of ``y = Minv @ b``.
 
-    ``b[9]`` is always 0 (the neutral equation, sum of di_s = 0 or v_n = 0, has no right-hand
-    side), so its column is left out: the sum is the same to the last bit.
+    ``b`` comes from :func:`circuit_rhs`; its zero tenth row is left out, which gives the same
+    sum to the last bit.
 
     Parameters
     ----------
     Minv : ndarray, shape (10, 10)
         Inverse of the network matrix (:func:`network_inverse`).
-    b : ndarray, shape (10,)
+    b : tuple of 9 float
         Right-hand side (:func:`circuit_rhs`).
     r : int
         Row: 0-5 the arm current derivatives, 6-8 v_x, 9 the neutral potential.
@@ -177,25 +188,28 @@ def circuit_row(Minv, b, r):
     Returns
     -------
     float
-        ``(Minv @ b)[r]``.
+        ``(Minv @ b)[r]``, summed over the columns in order.
     """
-    acc = 0.0
-    for c in range(9):
-        acc += Minv[r, c] * b[c]
-    return acc
+    return ((((((((0.0 + Minv[r, 0] * b[0]) + Minv[r, 1] * b[1]) + Minv[r, 2] * b[2])
+                 + Minv[r, 3] * b[3]) + Minv[r, 4] * b[4]) + Minv[r, 5] * b[5])
+              + Minv[r, 6] * b[6]) + Minv[r, 7] * b[7]) + Minv[r, 8] * b[8]
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def _derivs(net, st, i6, u6, ug3, di, du):
     """Derivatives of one RK4 stage: di = rows 0-5 of the network solution, du = S i.
 
     The integrator needs only these six rows of ``y = Minv @ b`` (v_x and v_n, rows 6-9, are
-    not; :func:`neutral_potential` evaluates row 9 when a row is recorded).
+    not; :func:`neutral_potential` evaluates row 9 when a row is recorded). Inlined, with the
+    right-hand side in registers: the stage costs about a quarter less than with ``b`` in
+    memory and a call per stage (callgrind, ``docs/benchmarks.md``), the same bits.
     """
-    circuit_rhs(i6, u6, ug3, net.R_arm, net.R_s, net.R_dc, net.U_dc, st.b)
+    b = circuit_rhs(i6, u6, ug3, net.R_arm, net.R_s, net.R_dc, net.U_dc)
+    M = net.Minv
+    S = st.S
     for j in range(6):
-        di[j] = circuit_row(net.Minv, st.b, j)
-        du[j] = st.S[j] * i6[j]
+        di[j] = circuit_row(M, b, j)
+        du[j] = S[j] * i6[j]
 
 
 @njit(cache=True, _nrt=False)
@@ -248,7 +262,7 @@ def neutral_potential(net, st, ug3):
     net : record
         :data:`NETWORK` constants.
     st : record
-        Plant state (``i_arm``, ``u_arm``; ``b`` used as scratch).
+        Plant state (``i_arm``, ``u_arm``).
     ug3 : ndarray, shape (3,)
         Grid phase voltages in V.
 
@@ -257,5 +271,5 @@ def neutral_potential(net, st, ug3):
     float
         v_n in V.
     """
-    circuit_rhs(st.i_arm, st.u_arm, ug3, net.R_arm, net.R_s, net.R_dc, net.U_dc, st.b)
-    return circuit_row(net.Minv, st.b, 9)
+    b = circuit_rhs(st.i_arm, st.u_arm, ug3, net.R_arm, net.R_s, net.R_dc, net.U_dc)
+    return circuit_row(net.Minv, b, 9)
