@@ -295,7 +295,7 @@ def grid_voltage_abc_rot(schedule, t, cos_wt, sin_wt, out3):
 GRID_CACHE_SIZE = 8
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def grid_voltage_abc_cached(schedule, t, cos_wt, sin_wt, cache, out3):
     """:func:`grid_voltage_abc_rot` with the phase phasors of the active segment cached.
 

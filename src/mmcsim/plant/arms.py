@@ -715,7 +715,7 @@ def arms_insert(st, sm, u_ref, i_arm):
 # ------------------------------------------------------------------------------------------
 # capacitors
 # ------------------------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def arms_charge(st, sm, q):
     r"""Apply the charge of the step to the inserted capacitors.
 

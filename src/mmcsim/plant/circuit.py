@@ -212,7 +212,7 @@ def _derivs(net, st, i6, u6, ug3, di, du):
         du[j] = S[j] * i6[j]
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def network_step(net, st, ug0, ug1, ug2, dt):
     """Advance the arm currents by one step ``dt`` with the insertion held (classical RK4).
 

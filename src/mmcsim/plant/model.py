@@ -190,7 +190,7 @@ def plant_balance(p):
     arms_balance(p.st[0], p.sm)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def plant_insert(p, u_ref):
     """The insertion held over the next step, from the arm voltage references.
 
@@ -225,7 +225,7 @@ def plant_neutral(p, ug):
     return neutral_potential(p.net[0], p.st[0], ug)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def plant_step(p, ug0, ug1, ug2, dt, i_abort, v_abort):
     """One plant step: the network with the insertion held, then the capacitor update.
 
