@@ -35,7 +35,12 @@ from mmcsim.refcalc.limiter import (
 )
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.udiff0 import udiff0_bound
-from mmcsim.refcalc.vertical import ac_additive_reference, vertical_power_phase
+from mmcsim.refcalc.vertical import (
+    _build_matrix,
+    _unit_current_powers,
+    ac_additive_reference,
+    vertical_power_phase,
+)
 
 P = MMCParams()
 W = P.omega
@@ -280,10 +285,11 @@ def test_clip_levers_are_the_identity():
     """g_k = max over the current angle of the power one ampere moves in phase k."""
     rng = np.random.default_rng(5)
     g = np.empty(4)
-    col = np.empty(4)
+    M = np.empty((3, 4))
     for method in range(5):
         Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, *_ = _ref_inputs(rng)
-        _phase_levers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P.Z_arm, g, col)
+        _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P.Z_arm, M, g)
+        _phase_levers(M, g)
         for k in range(3):
             V = phase_phasor(Ug_p, Ug_n, k) if method < 2 else phase_phasor(Ud_p, Ud_n, k)
             Isk = phase_phasor(Is_p, Is_n, k)
@@ -293,6 +299,25 @@ def test_clip_levers_are_the_identity():
                 Us = -2 * P.Z_arm * I if method == 4 else 0j
                 best = max(best, vertical_power_phase(V, Us, I, Isk, 0.0, 0.0))
             assert g[k] == pytest.approx(best, rel=1e-5)
+
+
+def test_clip_levers_from_the_matrix_are_the_unit_current_powers_bit_for_bit():
+    """The levers read off the method matrix's I_sum+ columns are, to the last bit, those of
+    the identity evaluated at I_sum+ = 1 and j (the kernel computed them that way before)."""
+    rng = np.random.default_rng(11)
+    g = np.empty(4)
+    M = np.empty((3, 4))
+    p1 = np.empty(3)
+    pj = np.empty(3)
+    for j in range(2000):
+        method = j % 5
+        Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, *_ = _ref_inputs(rng)
+        if j % 7 == 0:  # exact zeros: the signs of zero must not matter either
+            Ug_n, Ud_n, Is_n = 0j, 0j, 0j
+        _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P.Z_arm, M, g)
+        _phase_levers(M, g)
+        _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P.Z_arm, p1, 0, pj, 0)
+        np.testing.assert_array_equal(g[0:3], np.sqrt(p1 * p1 + pj * pj))
 
 
 def test_damped_solution_is_continuous_through_a_singularity():

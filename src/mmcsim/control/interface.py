@@ -106,7 +106,7 @@ def openloop_controller(cpar: np.ndarray) -> Controller:
                       frt_table_array(None), np.ascontiguousarray(cpar, dtype=np.float64))
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def control_step(c, meas, t, out):
     """One controller sample: write ``out`` from ``meas`` at time ``t``.
 

@@ -151,7 +151,7 @@ def initial_state(params: MMCParams, ss: SteadyState, model: str) -> tuple:
     return i6, vsum6, vsm, Csm
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def plant_measure(p, t, ug, meas):
     """Fill the measurement record the controller samples.
 

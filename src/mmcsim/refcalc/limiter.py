@@ -79,7 +79,6 @@ from mmcsim.refcalc.vertical import (
     _smallest_sv,
     _solve_refined,
     _svd_solve,
-    _unit_current_powers,
 )
 
 #: Rules for bringing a method's solution inside the per-phase limits.
@@ -255,7 +254,7 @@ def arm_mean_energies(Et_f, Eab_f, Eac_f, Eul_f, E):
     E[5] = 0.5 * (leg2 - Eul_f[2])
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _fin(x, default):
     if x != x or not abs(x) < math.inf:
         return default
@@ -276,7 +275,7 @@ def _mag(z):
     return abs(z)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _lin_err(vbar, C, S, Eb):
     """Largest error of v ~ vbar + dE/(C vbar) over an energy swing of amplitude S (V, >= 0).
 
@@ -366,6 +365,9 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
     inv_2w = 0.5 / w
     # floor of the mean arm energy (guards the square root and divisions; J)
     Emin_pos = 1e-6 * (par[LP_E_REF] if par[LP_E_REF] > 0.0 else max(abs(Elo), 1.0))
+    # with an energy reference the top constraint's vbar is the same for all six arms
+    Eb_ref = 0.5 * C * vref * vref
+    inv_wcv_ref = 1.0 / (w * C * vref) if vref > 0.0 else 0.0
     for k in range(3):
         Ud = phase_phasor(Ud_p, Ud_n, k)
         Is = phase_phasor(Is_p, Is_n, k)
@@ -392,8 +394,14 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
             if Ebar < Emin_pos:
                 Ebar = Emin_pos
             # top headroom at the energy reference (see headroom_params, E_ref)
-            vbar = vref if vref > 0.0 else math.sqrt(2.0 * Ebar / C)
-            Eb_top = 0.5 * C * vbar * vbar
+            if vref > 0.0:
+                vbar = vref
+                Eb_top = Eb_ref
+                inv_wcv = inv_wcv_ref
+            else:
+                vbar = math.sqrt(2.0 * Ebar / C)
+                Eb_top = 0.5 * C * vbar * vbar
+                inv_wcv = 1.0 / (w * C * vbar)
             Uh = 0.5 * Udc - s * u0
             Ua = s * Ud  # AC arm voltage phasor is -(s U_d + Z I)
             Ia = 0.5 * s * Is  # AC arm current phasor is s I_s/2 + I
@@ -407,8 +415,7 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
             # energy swing amplitude S(I) <= S0 + dS |I|
             S0 = _SQ2 * _mag(P1) * inv_w + aP2 * inv_2w
             dS = _SQ2 * kP1 * inv_w + kP2 * inv_2w
-            # top: v(t) - u(t) >= 0 with v linearised about vbar ...
-            inv_wcv = 1.0 / (w * C * vbar)
+            # top: v(t) - u(t) >= 0 with v linearised about vbar (inv_wcv = 1 / (w C vbar)) ...
             # X0 = P1 / (j wcv) + Ua, K = (Uh - Z I_dc) / (j wcv) + Z (x / j = -j x)
             X0 = complex(P1.imag * inv_wcv + Ua.real, Ua.imag - P1.real * inv_wcv)
             K = complex(UZ.imag * inv_wcv + Z.real, Z.imag - UZ.real * inv_wcv)
@@ -468,12 +475,16 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _phase_levers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, g, col):
-    """|w_k| with P^k = Re(I^k w_k): the power per ampere of each phase (from the identity)."""
-    # I_sum+ = 1 gives I^k = e^{j alpha_k}; I_sum+ = j gives j e^{j alpha_k}
-    _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, g, 0, col, 0)
+def _phase_levers(M, g):
+    """|w_k| with P^k = Re(I^k w_k): the power per ampere of each phase (from the identity).
+
+    Read off the method's matrix before its normalisation (:func:`_build_matrix`): its columns
+    2 and 3 are the powers of I_sum+ = 1 and I_sum+ = j, so g_k = |(M[k, 2], M[k, 3])|, the
+    same values as from :func:`mmcsim.refcalc.vertical._unit_current_powers` to the last bit
+    (tested) without evaluating the identity a second time.
+    """
     for k in range(3):
-        g[k] = math.sqrt(g[k] * g[k] + col[k] * col[k])
+        g[k] = math.sqrt(M[k, 2] * M[k, 2] + M[k, 3] * M[k, 3])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -569,8 +580,9 @@ def limited_reference_core(
     clipped = False
     for k in range(3):
         res[k] = b[k]
+    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
     if rule == RULE_CLIP:
-        _phase_levers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, g, dy)
+        _phase_levers(M, g)
         for k in range(3):
             imk = imx0 if k == 0 else (imx1 if k == 1 else imx2)
             cap = g[k] * imk
@@ -580,7 +592,6 @@ def limited_reference_core(
             elif res[k] < -cap:
                 res[k] = -cap
                 clipped = True
-    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
     s = 0.0
     for i in range(3):
         for j in range(n):

@@ -89,7 +89,7 @@ LOOP_STATE = Record("loop state", [
 ], doc="state the compiled loop carries from one step (and chunk) to the next")
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def _sample_and_control(ls, plant, ctrl, t, ug, delay):
     meas = ls.meas
     plant_measure(plant, t, ug, meas)
@@ -176,6 +176,14 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
     sh = math.sin(0.5 * cfg.omega * dt)
     n_rec = rec.shape[0]
     step = ls.step
+    # phases of the three periodic events, counted down instead of three integer divisions
+    # per step (step % every == 0 exactly when the counter is 0)
+    ctrl_every = cfg.ctrl_every
+    bal_every = cfg.bal_every
+    rec_every = cfg.rec_every
+    n_ctrl = step % ctrl_every
+    n_bal = step % bal_every
+    n_rec_ph = step % rec_every
     while step < stop:
         t = cfg.t0 + step * dt
         c0 = math.cos(cfg.omega * t)
@@ -185,19 +193,28 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
         s2 = s1 * ch + c1 * sh
         grid_voltage_abc_cached(sched, t, c0, s0, ls.ug_cache, ls.ug0)
-        sampled = step % cfg.ctrl_every == 0
+        sampled = n_ctrl == 0
         # 1. sample, control, hold
         if sampled:
             _sample_and_control(ls, plant, ctrl, t, ls.ug0, cfg.delay)
         # 2. balance
-        if step % cfg.bal_every == 0:
+        if n_bal == 0:
             plant_balance(plant)
         # 3. modulate
         plant_insert(plant, ls.held.u_ref)
         # 4. record
-        if step % cfg.rec_every == 0 and ls.ir < n_rec:
+        if n_rec_ph == 0 and ls.ir < n_rec:
             _record(rec[ls.ir], ls, plant, t, ls.ug0, sampled)
             ls.ir += 1
+        n_ctrl += 1
+        if n_ctrl == ctrl_every:
+            n_ctrl = 0
+        n_bal += 1
+        if n_bal == bal_every:
+            n_bal = 0
+        n_rec_ph += 1
+        if n_rec_ph == rec_every:
+            n_rec_ph = 0
         if ls.code != COMPLETED:
             break
         # 5. integrate
