@@ -28,9 +28,8 @@ def test_regression_against_stored_run(case):
 
     Required: the same status, trip cause and stop time (the same controller sample), the
     same time axis, every stored signal finite (a NaN in new output fails) and within 1e-6 of
-    its peak magnitude. Measured on this machine: identical (difference 0) for the arm-averaged
-    runs; 4.2e-12 of peak for the per-submodule run since issue 12 (its accumulator arm rounds
-    differently, ``docs/validation.md`` check 2b). The engine is
+    its peak magnitude. Measured on this machine: identical (difference 0), the references
+    being regenerated with each intended rounding-level change (history below). The engine is
     deterministic (same inputs, same numbers); the 1e-6 only absorbs last-bit differences of
     floating-point libraries between machines, which a closed loop amplifies over the run.
     """
@@ -66,7 +65,10 @@ def test_fixed_limiter_bit_for_bit(case):
     (1.8 % internal_D; the remaining difference is the old PI's integrate-then-output order).
     The per-submodule reference ``ac_C_m4_submodule`` was regenerated once more when the
     per-submodule arm became an accumulator (issue 12; it rounds differently: largest change of a
-    stored signal 6.5e-12 of its peak, the same stop time).
+    stored signal 6.5e-12 of its peak, the same stop time). All references were regenerated
+    when the loop's e^{j omega t} became cos/sin at each controller sample and a rotation in
+    between (issue 12; largest change of a stored signal 1.6e-11 of its peak, ac_C Method 0;
+    every status, cause and stop time the same).
     Every stored signal and the stop time must be identical, not merely close.
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
@@ -195,3 +197,39 @@ def test_scenario_validation_names_the_key():
         scenario_from_dict({"fault": {"kind": "bollen", "t_start": 1.0, "t_clear": 0.5}})
     with pytest.raises(ValueError, match="unknown key"):
         scenario_from_dict({"controll": {}})
+
+
+@pytest.mark.parametrize("model", ["averaged", "submodule"])
+def test_a_run_continued_in_arbitrary_chunks_is_bit_identical(model):
+    """The compiled loop carries all its state in LOOP_STATE: a run stepped in chunks that end
+    between controller samples (7 plant steps, T_s = 5 steps) gives the same record, bit for
+    bit, as the run in one call (the engine's progress bar chunks at whole samples only)."""
+    from mmcsim.control.controller import ControlConfig
+    from mmcsim.control.interface import paper_controller
+    from mmcsim.plant.model import build_plant
+    from mmcsim.plant.params import MMCParams, OperatingPoint
+    from mmcsim.plant.steady import steady_state
+    from mmcsim.sim.engine import SimConfig, loop_records
+    from mmcsim.sim.kernel import run_loop
+
+    p = MMCParams(N=20)
+    op = OperatingPoint()
+    cfg = SimConfig(model=model, t_end=0.01, dt=20e-6, T_s=100e-6, rec_dt=20e-6)
+    sched = np.array([[0.0, p.U_base, 0.0, 0.0, 0.0, 0.0, 0.0],
+                      [0.004, 0.5 * p.U_base, 0.0, 0.1 * p.U_base, 0.0, 0.0, 0.0]])
+    recs = []
+    for chunk in (None, 7):
+        ss = steady_state(p, op)
+        ctrl = paper_controller(p, op, ControlConfig(T_s=cfg.T_s), ss, None,
+                                cfg.delay_samples)
+        plant = build_plant(p, model, cfg.sorting, ss=ss)
+        lc, ls, rec = loop_records(p, cfg)
+        n = int(lc[0]["n_steps"])
+        while int(ls[0]["step"]) < n and int(ls[0]["code"]) == 0:
+            stop = n if chunk is None else min(n, int(ls[0]["step"]) + chunk)
+            run_loop(lc[0], plant, ctrl, sched, rec, ls[0], stop)
+        assert int(ls[0]["code"]) == 0
+        recs.append(rec[: int(ls[0]["ir"])].copy())
+    assert recs[0].size == recs[1].size > 400
+    for name in recs[0].dtype.names:
+        np.testing.assert_array_equal(recs[1][name], recs[0][name], err_msg=name)

@@ -84,6 +84,8 @@ LOOP_STATE = Record("loop state", [
     Var("ug0", "V", "scratch: grid voltages at t", (3,)),
     Var("ug1", "V", "scratch: grid voltages at t + dt/2", (3,)),
     Var("ug2", "V", "scratch: grid voltages at t + dt", (3,)),
+    Var("rot", "", "cos and sin of omega t at the next step, rotated from the last "
+        "controller sample's exact values (continues a chunk between samples)", (2,)),
     Var("ug_cache", "", "the active grid segment's phase phasors and time span "
         "(faults.schedule.grid_voltage_abc_cached; zeros: empty)", (GRID_CACHE_SIZE,)),
 ], doc="state the compiled loop carries from one step (and chunk) to the next")
@@ -184,10 +186,18 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
     n_ctrl = step % ctrl_every
     n_bal = step % bal_every
     n_rec_ph = step % rec_every
+    # e^{j omega t} at the next step: exact (cos, sin) at every controller sample, rotated by
+    # omega dt/2 twice in between (a few ulp from the exact values, re-anchored every T_s)
+    c2 = ls.rot[0]
+    s2 = ls.rot[1]
     while step < stop:
         t = cfg.t0 + step * dt
-        c0 = math.cos(cfg.omega * t)
-        s0 = math.sin(cfg.omega * t)
+        if n_ctrl == 0:
+            c0 = math.cos(cfg.omega * t)
+            s0 = math.sin(cfg.omega * t)
+        else:
+            c0 = c2
+            s0 = s2
         c1 = c0 * ch - s0 * sh  # e^{j omega (t + dt/2)}
         s1 = s0 * ch + c0 * sh
         c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
@@ -226,6 +236,8 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
             ls.code = BOUND_VIOLATED  # the state that broke is the one at t + dt
             break
     ls.step = step
+    ls.rot[0] = c2
+    ls.rot[1] = s2
     ls.t_stop = cfg.t0 + step * dt
     # the last row is the state at the stop (trip, bound violation or t_end)
     if (ls.code != COMPLETED or step == cfg.n_steps) and ls.ir < n_rec and (
