@@ -72,6 +72,7 @@ from mmcsim.refcalc.vertical import (
     _build_matrix,
     _factor,
     _gram3,
+    _mag,
     _method_ac_power,
     _norm3,
     _sc,
@@ -259,20 +260,6 @@ def _fin(x, default):
     if x != x or not abs(x) < math.inf:
         return default
     return x
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _mag(z):
-    """|z| as sqrt(re^2 + im^2) where that cannot overflow or underflow, hypot otherwise.
-
-    Within 1 ulp of ``abs(z)`` and several times faster (no scaling in the common range).
-    """
-    x = abs(z.real)
-    y = abs(z.imag)
-    m = x if x > y else y
-    if 1e-150 < m < 1e150:
-        return math.sqrt(x * x + y * y)
-    return abs(z)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)

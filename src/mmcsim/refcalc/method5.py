@@ -84,6 +84,7 @@ from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.vertical import (
     _EA,
     CLIP,
+    SQ_SAFE_LO,
     _build_matrix,
     _sc,
     _sf,
@@ -1441,7 +1442,7 @@ def _method5_impl(
     # to the rounding of the sequence transform, 1e-16 of the 1e-9 slack; skipping it there is
     # 11 % of the kernel's instructions on typical points. Not where a limit is below 1e-150:
     # the inside check's squares may underflow there, and the guard's magnitudes are hypot)
-    small = min(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]) <= 1e-150
+    small = min(wk[_RHO], wk[_RHO + 1], wk[_RHO + 2]) <= SQ_SAFE_LO
     nk = 0 if (status == STATUS_FAST and not small) else 3
     a0 = a1 = a2 = rmx = 0.0
     if nk > 0:

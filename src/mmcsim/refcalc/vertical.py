@@ -71,6 +71,11 @@ CLIP = 1e100
 #: physical value, and above the subnormal range where a reciprocal overflows to inf (the same
 #: bound as Method 5's "no authority" test).
 TINY = 1e-150
+#: Range of magnitudes whose squares neither underflow nor overflow in float64: inside it a
+#: magnitude or an "inside the disk" test may use x^2 + y^2, outside it needs hypot
+#: (:func:`_mag`; the one place this range is defined).
+SQ_SAFE_LO = 1e-150
+SQ_SAFE_HI = 1e150
 #: Number of entries of the kernel's output vector.
 OUT_SIZE = 8
 #: Methods using the grid voltage, the differential voltage, and the pseudoinverse.
@@ -281,6 +286,21 @@ def _sf(x):
 def _sc(z):
     """Finite complex with |z| <= CLIP (per component), non-finite parts -> 0 / clipped."""
     return complex(_sf(z.real), _sf(z.imag))
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _mag(z):
+    """|z| as sqrt(re^2 + im^2) where that cannot overflow or underflow, hypot otherwise.
+
+    Within 1 ulp of ``abs(z)`` and several times faster (no scaling in the common range
+    ``SQ_SAFE_LO .. SQ_SAFE_HI``). The one underflow-safe magnitude of the reference library.
+    """
+    x = abs(z.real)
+    y = abs(z.imag)
+    m = x if x > y else y
+    if SQ_SAFE_LO < m < SQ_SAFE_HI:
+        return math.sqrt(x * x + y * y)
+    return abs(z)
 
 
 # --------------------------------------------------------------------------------------------
@@ -589,10 +609,9 @@ def _norm3(b, bmax):
 def _peak_phase_current(x0, x1, x2, x3):
     """max_k |I_sum^k| for I_sum^- = x0 + j x1, I_sum^+ = x2 + j x3.
 
-    The squares are used where they can neither overflow nor underflow; outside that range
-    (found by the property test in CI: phase currents of 1e-291 squared to 0, so that a zero
-    limit did not act) the magnitudes are taken with ``abs`` (hypot), as in the limiter's
-    ``_mag``.
+    The squares are used where they can neither overflow nor underflow (``SQ_SAFE_LO ..
+    SQ_SAFE_HI``); outside that range (found by the property test in CI: phase currents of
+    1e-291 squared to 0, so that a zero limit did not act) the magnitudes are :func:`_mag`'s.
     """
     Ip = complex(x2, x3)
     In = complex(x0, x1)
@@ -605,12 +624,12 @@ def _peak_phase_current(x0, x1, x2, x3):
         if a2 > pk2:
             pk2 = a2
         m = max(m, abs(z.real), abs(z.imag))
-    if 1e-150 < m < 1e150 or m == 0.0:
+    if SQ_SAFE_LO < m < SQ_SAFE_HI or m == 0.0:
         return math.sqrt(pk2)
     pk = 0.0
     for k in range(3):
         e = _EA[k]
-        pk = max(pk, abs(Ip * e + In * e.conjugate()))
+        pk = max(pk, _mag(Ip * e + In * e.conjugate()))
     return pk
 
 
