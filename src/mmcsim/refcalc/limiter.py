@@ -255,14 +255,14 @@ def arm_mean_energies(Et_f, Eab_f, Eac_f, Eul_f, E):
     E[5] = 0.5 * (leg2 - Eul_f[2])
 
 
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _fin(x, default):
     if x != x or not abs(x) < math.inf:
         return default
     return x
 
 
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lin_err(vbar, C, S, Eb):
     """Largest error of v ~ vbar + dE/(C vbar) over an energy swing of amplitude S (V, >= 0).
 
