@@ -127,6 +127,31 @@ def test_matrix_is_the_identity_on_random_currents():
         np.testing.assert_allclose(M @ x, P, atol=1e-12)
 
 
+def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
+    """Each column of the method matrix is the identity (``_method_ac_power``) at one unit
+    unknown, to the last bit (Methods 0-3 write the entries out for U_sum = 0; a zero entry
+    may differ in its sign only). Random points, and points with exact zeros."""
+    from mmcsim.refcalc.vertical import _build_matrix, _method_ac_power
+
+    r = np.random.default_rng(77)
+    M = np.empty((3, 4))
+    p = np.empty(3)
+    units = ((0j, 1 + 0j), (0j, 1j), (1 + 0j, 0j), (1j, 0j))  # (I_sum+, I_sum-) per column
+    for i in range(3000):
+        method = i % 5
+        op = random_point()
+        if i % 7 == 0:
+            op["Ug_n"], op["Ud_n"] = 0j, 0j
+        if i % 11 == 0:
+            op["Ug_p"], op["Ud_p"] = complex(r.normal(), 0.0), complex(0.0, r.normal())
+        args = (op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"],
+                op["Z_arm"])
+        _build_matrix(method, *args, M, p)
+        for j, (ip, in_) in enumerate(units):
+            _method_ac_power(method, *args, ip, in_, p)
+            assert np.array_equal(M[:, j], p), (method, j, M[:, j] - p)
+
+
 def test_identity_against_time_domain_brute_force():
     omega = 2 * math.pi * 50
     t = np.arange(4000) / 4000 / 50  # one period

@@ -190,6 +190,12 @@ def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     the others to zero (I_sum^- = 1, j; I_sum^+ = 1, j), exactly as
     :func:`_method_ac_power` evaluates it; the phase voltage and current of each phase are
     formed once for the four columns. ``col`` is unused (kept for the callers' scratch).
+
+    Methods 0-3 have no additive voltage (U_sum = 0), so their entries reduce to
+    -2 Re(V conj(I)) with I one of e^{j alpha}, j e^{j alpha} and their conjugates; those are
+    written out (the components of the unit currents are exact, and the dropped terms are
+    exact zeros), which gives the values of the identity to the last bit, up to the sign of an
+    entry that is exactly zero (tested).
     """
     if method == 0 or method == 1:
         Vp = Ug_p
@@ -197,6 +203,19 @@ def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     else:
         Vp = Ud_p
         Vn = Ud_n
+    if method != 4:
+        for k in range(3):
+            e = _EA[k]
+            c = e.real
+            sn = e.imag
+            V = Vp * e + Vn * e.conjugate()
+            vr = V.real
+            vi = V.imag
+            M[k, 0] = -2.0 * (vr * c + vi * (-sn))  # I = conj(e)
+            M[k, 1] = -2.0 * (vr * sn + vi * c)  # I = j conj(e)
+            M[k, 2] = -2.0 * (vr * c + vi * sn)  # I = e
+            M[k, 3] = -2.0 * (vr * (-sn) + vi * c)  # I = j e
+        return
     for k in range(3):
         e = _EA[k]
         ec = e.conjugate()

@@ -216,6 +216,13 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         if n_rec_ph == 0 and ls.ir < n_rec:
             _record(rec[ls.ir], ls, plant, t, ls.ug0, sampled)
             ls.ir += 1
+        if ls.code != COMPLETED:
+            break
+        # 5. integrate
+        grid_voltage_abc_cached(sched, t + 0.5 * dt, c1, s1, ls.ug_cache, ls.ug1)
+        grid_voltage_abc_cached(sched, t + dt, c2, s2, ls.ug_cache, ls.ug2)
+        ok = plant_step(plant, ls.ug0, ls.ug1, ls.ug2, dt, cfg.i_abort, cfg.v_abort)
+        step += 1
         n_ctrl += 1
         if n_ctrl == ctrl_every:
             n_ctrl = 0
@@ -225,13 +232,6 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         n_rec_ph += 1
         if n_rec_ph == rec_every:
             n_rec_ph = 0
-        if ls.code != COMPLETED:
-            break
-        # 5. integrate
-        grid_voltage_abc_cached(sched, t + 0.5 * dt, c1, s1, ls.ug_cache, ls.ug1)
-        grid_voltage_abc_cached(sched, t + dt, c2, s2, ls.ug_cache, ls.ug2)
-        ok = plant_step(plant, ls.ug0, ls.ug1, ls.ug2, dt, cfg.i_abort, cfg.v_abort)
-        step += 1
         if not ok:
             ls.code = BOUND_VIOLATED  # the state that broke is the one at t + dt
             break
