@@ -131,10 +131,20 @@ def _next_steps_block(page) -> str:
 
 @pytest.mark.slow
 def test_next_steps_commands_run(page, tmp_path, monkeypatch, capsys):
+    """The next steps as a reader types them: the ``mmcsim`` lines, and the ``cp`` that makes
+    the scenario file one of them runs (a reader's step the block shows, so it runs here too)."""
+    import shutil
+
     monkeypatch.chdir(tmp_path)
     assert run_mmcsim(["run"]) == 0  # the page's first run, which the next steps build on
-    for argv in commands(_next_steps_block(page)):
-        assert run_mmcsim(argv) == 0, (argv, capsys.readouterr().err[-2000:])
+    for line in _next_steps_block(page).splitlines():
+        argv = shlex.split(line, comments=True)
+        if argv[:1] == ["cp"]:
+            shutil.copy(argv[1], argv[2])
+        elif argv[:1] == ["mmcsim"]:
+            assert run_mmcsim(argv[1:]) == 0, (argv, capsys.readouterr().err[-2000:])
+        else:
+            assert not argv, f"a next-steps line this test cannot run: {line!r}"
 
 
 def test_api_reference_covers_every_public_module():
