@@ -12,11 +12,15 @@ Usage (re-executes itself under valgrind)::
     PYTHONPATH=src python benchmarks/icount.py loop --model averaged --t-end 0.05
     PYTHONPATH=src python benchmarks/icount.py loop --model submodule --n 50 433 1000
     PYTHONPATH=src python benchmarks/icount.py blocks          # averaged closed loop, per block
+    PYTHONPATH=src python benchmarks/icount.py refcalc         # reference library, per point
 
 ``loop`` counts the compiled loop (``run_loop``) of a closed-loop run (``--controller paper``,
 default) or of the open loop with the steady-state references (``--controller openloop``) and
 reports instructions per plant step. The first ``--warm`` seconds are run uncounted first (the
 start is not typical: the per-submodule arms all start at the same voltage).
+
+``refcalc`` counts the vectorised reference kernels of Methods 0-5 on ``--points`` of the
+typical operating points of ``bench_refcalc.py`` (the same generator), per point.
 
 ``blocks`` measures the averaged closed loop block by block (``docs/benchmarks.md``): each block
 of the loop and of the controller is called ``--calls`` times from a compiled driver on the
@@ -222,6 +226,31 @@ def prog_loop(args) -> None:
         assert int(ls["code"]) == 0 and int(ls["step"]) == n_steps, ls["code"]
 
 
+def prog_refcalc(args) -> None:
+    import numpy as np
+
+    sys.path.insert(0, str(HERE))
+    from bench_refcalc import method5_args, operating_points
+
+    from mmcsim.refcalc.method5 import OUT5_SIZE, method5_loop
+    from mmcsim.refcalc.vertical import OUT_SIZE, ac_additive_reference_loop
+
+    cnt = Counter(Path(os.environ["ICOUNT_LIB"]))
+    n = args.points
+    pts = operating_points(n)
+    out = np.empty((n, OUT_SIZE))
+    out5 = np.empty((n, OUT5_SIZE))
+    m5 = method5_args(pts)
+    for m in args.methods:  # warm (compiled or loaded) outside the count
+        if m == 5:
+            method5_loop(*m5, out5)
+            cnt.measure(f"refcalc method 5 calls={n}", method5_loop, *m5, out5)
+        else:
+            ac_additive_reference_loop(m, *pts, out)
+            cnt.measure(f"refcalc method {m} calls={n}", ac_additive_reference_loop, m, *pts,
+                        out)
+
+
 def report(counts: dict[str, dict[str, int]]) -> dict:
     """Print the counts per plant step (label ``steps=n``) or per call (``calls=n``)."""
     out = {}
@@ -254,7 +283,10 @@ def main(argv=None) -> int:
                     help="also count the per-submodule arm calls at these N")
     bp.add_argument("--wall", action="store_true",
                     help="time the blocks natively (best of 7) instead of counting")
-    for p in (lp, bp):
+    rp = sub.add_parser("refcalc")
+    rp.add_argument("--points", type=int, default=20000)
+    rp.add_argument("--methods", type=int, nargs="*", default=[0, 1, 2, 3, 4, 5])
+    for p in (lp, bp, rp):
         p.add_argument("--json", type=Path, default=None)
         p.add_argument("--branch-sim", action="store_true",
                        help="also simulate branch prediction (mispredicted branches)")
@@ -277,7 +309,7 @@ def main(argv=None) -> int:
             args.json.write_text(json.dumps(out, indent=2) + "\n")
         return 0
     if os.environ.get("ICOUNT_LIB"):  # inside valgrind
-        {"loop": prog_loop, "blocks": prog_blocks}[args.cmd](args)
+        {"loop": prog_loop, "blocks": prog_blocks, "refcalc": prog_refcalc}[args.cmd](args)
         return 0
     argv = sys.argv[1:] if argv is None else argv
     counts = under_valgrind([a for a in argv if a != "--branch-sim"],

@@ -230,8 +230,10 @@ def d_insert_r(K, plant, st0, x0, o0, u_ref):
 @njit(cache=True, _nrt=False)
 def d_seq(K, cs, cp, x3, theta):
     s = 0.0
+    ct = math.cos(theta)  # once per sample in controller_step (the "cos+sin of theta" block)
+    st = math.sin(theta)
     for _k in range(K):
-        a, b, c = _seq_phasors(cs.seq_ug, cp.seq, x3[0], x3[1], x3[2], theta, cs.seq_out)
+        a, b, c = _seq_phasors(cs.seq_ug, cp.seq, x3[0], x3[1], x3[2], ct, st, cs.seq_out)
         s += a.real
     return s
 

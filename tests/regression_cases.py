@@ -6,13 +6,14 @@ commit message): ``PYTHONPATH=src python tests/regression_cases.py [case ...]`` 
 - ``ac_C_m0`` ... ``ac_C_m4``: AC-grid singular C per method with the limiter of before issue 14
   (``control.limiter = "fixed"``); their references were written before the limiter existed, so
   they prove that ``"fixed"`` reproduces that behaviour (``test_fixed_limiter_bit_for_bit``
-  compares them exactly).
+  compares them exactly, on the kind of machine that wrote them: see :func:`fp_platform`).
 - ``internal_D_m4`` and ``internal_D_m4_vc_off``: the mechanism of issue 14 with the default
   (headroom) limiter, vertical control on and off.
 """
 
 from __future__ import annotations
 
+import platform
 import sys
 from pathlib import Path
 
@@ -32,6 +33,32 @@ CASES = {
     "internal_D_m4": ("internal_D", 4, "averaged", (), {}),
     "internal_D_m4_vc_off": ("internal_D", 4, "averaged", (), {"vertical_control": False}),
 }
+
+
+def fp_platform() -> str:
+    """What the last bits of a run depend on besides the code: CPU, compile target, libraries.
+
+    The compiled loop's rounding differs between CPUs (the references written on an Intel Xeon
+    host differ on an AMD EPYC, Zen 1, host by up to 7.0e-12 of a signal's peak after 0.45 s,
+    with the same statuses and stop times; the first difference is within the first
+    millisecond), so an exact comparison is only meaningful on the machine kind that wrote
+    the references. Stored with each reference as the attribute ``fp_platform``.
+    """
+    import llvmlite.binding as llvm
+    import numba
+    import numpy
+
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu = platform.processor()
+    libc = "-".join(platform.libc_ver())
+    return (f"{cpu} ({llvm.get_host_cpu_name()}), {platform.machine()}, {libc}, "
+            f"numpy {numpy.__version__}, numba {numba.__version__}")
 
 
 def signals(case: str) -> tuple[str, ...]:
@@ -56,6 +83,7 @@ if __name__ == "__main__":
     DATA.mkdir(exist_ok=True)
     for case in sys.argv[1:] or CASES:
         ds = run(case)
+        ds.attrs["fp_platform"] = fp_platform()
         enc = {v: {"zlib": True, "complevel": 4} for v in ds.data_vars}
         ds.to_netcdf(DATA / f"regression_{case}.nc", engine="h5netcdf", encoding=enc)
         print(case, ds.attrs["status"], ds.attrs["stop_time_s"])

@@ -517,6 +517,29 @@ def test_smallest_singular_value_against_lapack(n):
             assert abs(got - sv[-1]) * sv[-1] / sv[0] ** 2 <= 3e-7, (k, sv)
 
 
+def test_cubic_root_start_against_trigonometric_form():
+    """The polynomial h(s) of the smallest-eigenvalue closed form (docs/theory.md section 4).
+
+    x = -1/2 - s h(s), s = sqrt((1 - r)/2), must be the trigonometric root
+    cos(acos(r)/3 + 2 pi/3) of 4x^3 - 3x = r that it replaces, to 2e-11 over r in [-1, 1]
+    (fit error 9e-12; the Newton polish of the eigenvalue takes it on to rounding level), and
+    h must be the root of h^2 (3 + 2 s h) = 1 (Newton's method in long double) to 1e-11.
+    """
+    from mmcsim.refcalc.vertical import _cubic_root_h
+
+    r = np.r_[-1.0, 1.0, np.linspace(-1.0, 1.0, 20_001), 1.0 - np.logspace(-16, 0, 200)]
+    s = np.sqrt(0.5 * (1.0 - r))
+    h = np.array([_cubic_root_h(v) for v in s])
+    x = -0.5 - s * h
+    x_trig = np.cos(np.arccos(r) / 3.0 + 2.0 * math.pi / 3.0)
+    assert np.max(np.abs(x - x_trig)) <= 2e-11
+    h_exact = np.full_like(s, 1.0 / SQ3, dtype=np.longdouble)  # Newton, converged
+    for _ in range(60):
+        h_exact -= (h_exact ** 2 * (3 + 2 * s * h_exact) - 1) / (6 * h_exact * (1 + s * h_exact))
+    assert np.max(np.abs(h - h_exact.astype(float))) <= 1e-11
+    assert np.max(np.abs(4.0 * x ** 3 - 3.0 * x - r)) <= 1e-10
+
+
 @pytest.mark.parametrize("n", [3, 4])
 def test_truncated_svd_solve_against_lapack(n):
     """The one-sided Jacobi truncated-SVD solution against numpy's lstsq with the same rank

@@ -28,10 +28,12 @@ def test_regression_against_stored_run(case):
 
     Required: the same status, trip cause and stop time (the same controller sample), the
     same time axis, every stored signal finite (a NaN in new output fails) and within 1e-6 of
-    its peak magnitude. Measured on this machine: identical (difference 0), the references
-    being regenerated with each intended rounding-level change (history below). The engine is
-    deterministic (same inputs, same numbers); the 1e-6 only absorbs last-bit differences of
-    floating-point libraries between machines, which a closed loop amplifies over the run.
+    its peak magnitude. Measured on the machine kind that wrote them: identical (difference
+    0), the references being regenerated with each intended rounding-level change (history
+    below). The engine is deterministic (same inputs, same numbers); the 1e-6 only absorbs
+    last-bit differences between machines, which a closed loop amplifies over the run
+    (measured: references written on an Intel Xeon host, run on an AMD EPYC Zen 1 host, 7.0e-12
+    of the peak at most).
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
     new = regression_cases.run(case)
@@ -69,11 +71,23 @@ def test_fixed_limiter_bit_for_bit(case):
     when the loop's e^{j omega t} became cos/sin at each controller sample and a rotation in
     between (issue 12; largest change of a stored signal 1.6e-11 of its peak, ac_C Method 0;
     every status, cause and stop time the same).
-    Every stored signal and the stop time must be identical, not merely close.
+    Every stored signal and the stop time must be identical, not merely close, on the kind of
+    machine that wrote the references (``regression_cases.fp_platform``: the compiled loop
+    rounds differently on another CPU). Elsewhere this test is skipped and
+    ``test_regression_against_stored_run`` checks the same runs to 1e-6 of each peak. The
+    references were regenerated on an AMD EPYC (Zen 1) host when the CI machine changed to
+    one (issue 12; largest change of a stored signal 7.0e-12 of its peak, every status, cause
+    and stop time the same).
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
+    here = regression_cases.fp_platform()
+    writer = ref.attrs.get("fp_platform", "not recorded")
+    if writer != here:
+        pytest.skip(f"references written on {writer!r}, this machine is {here!r}: exact "
+                    "comparison only there (test_regression_against_stored_run runs here)")
     new = regression_cases.run(case)
-    assert new.attrs == ref.attrs
+    keys = ("status", "tripped", "stop_time_s", "trip_cause")
+    assert {k: new.attrs[k] for k in keys} == {k: ref.attrs[k] for k in keys}
     assert new.time.size == ref.time.size
     for v in regression_cases.signals(case):
         np.testing.assert_array_equal(new[v].values, ref[v].values, err_msg=v)

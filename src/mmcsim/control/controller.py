@@ -86,8 +86,9 @@ from mmcsim.control.sequence import (
     SEQ_PAR_SIZE,
     SEQ_STATE_SIZE,
     seq_params,
+    seq_phasors_cs,
     seq_preset,
-    seq_update,
+    seq_step,
 )
 from mmcsim.faults.schedule import frt_current_at
 from mmcsim.plant.params import MMCParams, OperatingPoint
@@ -121,7 +122,7 @@ from mmcsim.refcalc.method5 import (
 )
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.udiff0 import KI_PAPER, KP_PAPER, udiff0_bound, udiff0_estimate
-from mmcsim.refcalc.vertical import OUT_SIZE, RCOND, _reference_core, undelivered_power
+from mmcsim.refcalc.vertical import OUT_SIZE, RCOND, _mag, _reference_core, undelivered_power
 
 _SQ2 = math.sqrt(2.0)
 _INV_SQ3 = 1.0 / math.sqrt(3.0)
@@ -633,9 +634,10 @@ def _run_sos(state, par, x):
 
 
 @njit(cache=True, _nrt=False)
-def _seq_phasors(state, par, xa, xb, xc, theta, out):
-    """Sequence phasors (+, -, 0) of one three-phase signal, referred to ``theta``."""
-    seq_update(state, par, xa, xb, xc, theta, out)
+def _seq_phasors(state, par, xa, xb, xc, cos_theta, sin_theta, out):
+    """Sequence phasors (+, -, 0) of one three-phase signal, referred to the angle theta."""
+    seq_step(state, par, xa, xb, xc)
+    seq_phasors_cs(state, cos_theta, sin_theta, out)
     return complex(out[0], out[1]), complex(out[2], out[3]), complex(out[4], out[5])
 
 
@@ -669,18 +671,20 @@ def controller_step(cs, cp, frt, meas, t, out):
     # ---- 1. sequences and PLL (phasors referred to the PLL angle of this sample)
     theta = cs.pll[PLL_THETA]
     omega = cs.pll[PLL_OMEGA]
+    # e^{j theta} once for the three sequence extractions and the current reference below
+    ej = complex(math.cos(theta), math.sin(theta))
     ua, ub, uc = meas.u_g[0], meas.u_g[1], meas.u_g[2]
-    Ug_p, Ug_n, Ug_0 = _seq_phasors(cs.seq_ug, cp.seq, ua, ub, uc, theta, cs.seq_out)
+    Ug_p, Ug_n, Ug_0 = _seq_phasors(cs.seq_ug, cp.seq, ua, ub, uc, ej.real, ej.imag, cs.seq_out)
     pll_step(cs.pll, cp.pll, Ug_p.real, Ug_p.imag)
     isa, isb, isc = meas.i_s[0], meas.i_s[1], meas.i_s[2]
-    Is_p, Is_n, _ = _seq_phasors(cs.seq_is, cp.seq, isa, isb, isc, theta, cs.seq_out)
+    Is_p, Is_n, _ = _seq_phasors(cs.seq_is, cp.seq, isa, isb, isc, ej.real, ej.imag,
+                                 cs.seq_out)
 
     # ---- 2. grid current reference (positive sequence, PLL frame)
-    Is_ref = grid_current_reference(cp.P_ref, cp.Q_ref, abs(Ug_p), cp.U_min, cp.i_lim, 3.0,
+    Is_ref = grid_current_reference(cp.P_ref, cp.Q_ref, _mag(Ug_p), cp.U_min, cp.i_lim, 3.0,
                                     frt_current_at(frt, t) * cp.I_base)
 
     # ---- 3. grid current control (stationary frame), output u_diff*
-    ej = complex(math.cos(theta), math.sin(theta))
     iab_ref = _SQ2 * Is_ref * ej  # alpha + j beta of the positive-sequence reference
     i_al = (2.0 * isa - isb - isc) / 3.0
     i_be = (isb - isc) * _INV_SQ3
@@ -691,7 +695,8 @@ def controller_step(cs, cp, frt, meas, t, out):
     ud[0] = ua - (1.0 - cp.ff_zero) * u0g + v_al
     ud[1] = ub - (1.0 - cp.ff_zero) * u0g - 0.5 * v_al + _S120 * v_be
     ud[2] = uc - (1.0 - cp.ff_zero) * u0g - 0.5 * v_al - _S120 * v_be
-    Ud_p, Ud_n, Ud_0 = _seq_phasors(cs.seq_ud, cp.seq, ud[0], ud[1], ud[2], theta, cs.seq_out)
+    Ud_p, Ud_n, Ud_0 = _seq_phasors(cs.seq_ud, cp.seq, ud[0], ud[1], ud[2], ej.real, ej.imag,
+                                    cs.seq_out)
 
     # ---- 4. energies, notch filters and the six energy regulators
     E = meas.E_arm

@@ -243,13 +243,32 @@ def seq_phasors(state, theta, out):
         ``X+ = x_ab+ e^{-j theta}/sqrt2``, ``X- = conj(x_ab- e^{j theta})/sqrt2``,
         ``X0 = (v'_0 + j qv'_0) e^{-j theta}/sqrt2``.
     """
+    seq_phasors_cs(state, math.cos(theta), math.sin(theta), out)
+
+
+@njit(cache=True, _nrt=False)
+def seq_phasors_cs(state, cos_theta, sin_theta, out):
+    """:func:`seq_phasors` with ``cos(theta)`` and ``sin(theta)`` given.
+
+    For a caller that refers several signals to the same angle (the controller: grid voltage,
+    grid current and differential voltage at each sample), which then computes them once.
+
+    Parameters
+    ----------
+    state : ndarray
+        Extractor state (after :func:`seq_step` of the current sample).
+    cos_theta, sin_theta : float
+        Cosine and sine of the reference angle.
+    out : ndarray
+        Length >= 6, as in :func:`seq_phasors`.
+    """
     va, qa, vb, qb = state[0], state[1], state[3], state[4]
     ap = 0.5 * (va - qb)
     bp = 0.5 * (qa + vb)
     an = 0.5 * (va + qb)
     bn = 0.5 * (vb - qa)
-    c = math.cos(theta) * _INV_SQRT2
-    s = math.sin(theta) * _INV_SQRT2
+    c = cos_theta * _INV_SQRT2
+    s = sin_theta * _INV_SQRT2
     # X+ = (ap + j bp)(cos - j sin)/sqrt2
     out[0] = ap * c + bp * s
     out[1] = bp * c - ap * s

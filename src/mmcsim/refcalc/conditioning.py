@@ -21,7 +21,7 @@ from numba import njit
 
 from mmcsim.refcalc.method5 import SCALE_PU, method5_matrix
 from mmcsim.refcalc.sequences import phase_phasor
-from mmcsim.refcalc.vertical import PINV_METHODS, method_matrix
+from mmcsim.refcalc.vertical import PINV_METHODS, _mag, method_matrix
 
 #: DC voltage in pu of the rated phase RMS voltage (Table II: 640 kV / (325 kV / sqrt 3)).
 U_DC_PU = 640.0 / (325.0 / 3.0 ** 0.5)
@@ -62,8 +62,9 @@ def grid_current_reference(P, Q, u_pos, u_min, i_lim, m, i_frt):
     else:
         um = max(u_pos, u_min)
         ref = complex(P, -Q) / (m * um)
-    if abs(ref) > i_lim:
-        ref = ref * (i_lim / abs(ref))
+    a = _mag(ref)
+    if a > i_lim:
+        ref = ref * (i_lim / a)
     return ref
 
 

@@ -1329,13 +1329,18 @@ def _method5_impl(
     m0 = 0.0
     m1 = 0.0
     m2 = 0.0
+    # the two substitutions are a chain of six dependent steps per pass: multiplications by
+    # the reciprocals of the diagonal (a division is 4x a multiply's latency)
+    il00 = 1.0 / l00
+    il11 = 1.0 / l11
+    il22 = 1.0 / l22
     for _ in range(2):
-        z0 = r0 / l00
-        z1 = (r1 - l10 * z0) / l11
-        z2 = (r2 - l20 * z0 - l21 * z1) / l22
-        y2 = z2 / l22
-        y1 = (z1 - l21 * y2) / l11
-        y0 = (z0 - l10 * y1 - l20 * y2) / l00
+        z0 = r0 * il00
+        z1 = (r1 - l10 * z0) * il11
+        z2 = (r2 - l20 * z0 - l21 * z1) * il22
+        y2 = z2 * il22
+        y1 = (z1 - l21 * y2) * il11
+        y0 = (z0 - l10 * y1 - l20 * y2) * il00
         m0 += y0
         m1 += y1
         m2 += y2

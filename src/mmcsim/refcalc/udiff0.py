@@ -28,6 +28,7 @@ import math
 from numba import njit
 
 from mmcsim.refcalc.sequences import phase_phasor
+from mmcsim.refcalc.vertical import _mag
 
 #: Paper gains of the U_diff^0DC PI: k_p (dimensionless, V/V) and k_i (1/s).
 KP_PAPER = 0.25
@@ -111,7 +112,7 @@ def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
     vc = U_sum_dc if v_csum <= 0.0 else v_csum
     pk = 0.0
     for k in range(3):
-        a = _SQRT2 * abs(phase_phasor(Ud_p, Ud_n, k))
+        a = _SQRT2 * _mag(phase_phasor(Ud_p, Ud_n, k))
         if a > pk:
             pk = a
     head = min(0.5 * U_sum_dc, vc - 0.5 * U_sum_dc)

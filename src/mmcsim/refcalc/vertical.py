@@ -360,6 +360,40 @@ def _smallest_sv(M, n, r_prod):
     return _smallest_eig_gram(g00, g11, g22, g01, g02, g12, r_prod * r_prod)
 
 
+#: Coefficients (u^0 first) of the degree-11 polynomial in u = 2s - 1 of
+#: :func:`_cubic_root_h`: the least-squares fit of h(s) on 400 Chebyshev nodes of [0, 1]
+#: (``scripts/fit_cubic_root_start.py``; largest error 9.0e-12).
+_H_POLY = (0.5320888862305333, -0.037270753577499996, 0.006252377249210879,
+           -0.0013196714983987744, 0.00031141559585049037, -7.856756739233809e-05,
+           2.0756553205198243e-05, -5.659652546150623e-06, 1.529012536314817e-06,
+           -4.311450065203173e-07, 1.6994568587381737e-07, -5.115277416142771e-08)
+_THIRD = 1.0 / 3.0
+_SIXTH = 1.0 / 6.0
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _cubic_root_h(s):
+    """H in [1/2, 1/sqrt3] with h^2 (3 + 2 s h) = 1, for s in [0, 1], to 1e-11 (docs/theory.md 4).
+
+    x = -1/2 - s h is the smallest root of 4x^3 - 3x = r for s = sqrt((1 - r)/2), i.e.
+    cos(acos(r)/3 + 2 pi/3), which the closed form of the cubic's smallest root needs. h is
+    smooth on [0, 1] (its nearest singularity is at s = -1): a polynomial gives it to 9e-12,
+    evaluated by Estrin's scheme (a dependency chain of four multiply-adds instead of the
+    eleven of Horner's rule, and no library call: acos and cos in series were a third of the
+    reference kernel's time on a Zen 1 host). The Newton polish of :func:`_smallest_eig_gram`
+    takes the eigenvalue on to rounding level.
+    """
+    c = _H_POLY
+    u = 2.0 * s - 1.0
+    u2 = u * u
+    u4 = u2 * u2
+    u8 = u4 * u4
+    q0 = (c[0] + c[1] * u) + u2 * (c[2] + c[3] * u)
+    q1 = (c[4] + c[5] * u) + u2 * (c[6] + c[7] * u)
+    q2 = (c[8] + c[9] * u) + u2 * (c[10] + c[11] * u)
+    return q0 + u4 * q1 + u8 * q2
+
+
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
     """Square root of the smallest eigenvalue of a symmetric positive semi-definite 3x3 G.
@@ -370,12 +404,9 @@ def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
     c = (g00 * g11 - g01 * g01) + (g00 * g22 - g02 * g02) + (g11 * g22 - g12 * g12)
     if d <= 0.0 or c <= 0.0:
         return 0.0
-    # d / c <= lambda_min (c >= lambda_2 lambda_3), and Newton's method from below the smallest
-    # root of this cubic (concave and increasing there) climbs to it without overshoot: a start
-    # close to the root when lambda_min << lambda_2, at worst lambda_min / 3
     # closed form (trigonometric) for the eigenvalues of the symmetric 3x3 M M^T: accurate to
     # a few eps * trace in absolute terms, hence relatively when lambda_min is not small
-    q = t / 3.0
+    q = t * _THIRD
     p1 = g01 * g01 + g02 * g02 + g12 * g12
     h0 = g00 - q
     h1 = g11 - q
@@ -383,7 +414,7 @@ def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
     p2 = h0 * h0 + h1 * h1 + h2 * h2 + 2.0 * p1
     if p2 <= 0.0:
         return math.sqrt(q)
-    pp = math.sqrt(p2 / 6.0)
+    pp = math.sqrt(p2 * _SIXTH)
     detB = (h0 * (h1 * h2 - g12 * g12) - g01 * (g01 * h2 - g12 * g02)
             + g02 * (g01 * g12 - h1 * g02))
     r = 0.5 * detB / (pp * pp * pp)
@@ -391,8 +422,10 @@ def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
         r = -1.0
     elif r > 1.0:
         r = 1.0
-    phi = math.acos(r) / 3.0
-    lt = q + 2.0 * pp * math.cos(phi + 2.0943951023931957)
+    # lambda = q + 2 pp x with x = cos(acos(r)/3 + 2 pi/3), the smallest root of
+    # 4x^3 - 3x = r, written x = -1/2 - s h(s) with s = sqrt((1 - r)/2) (no trigonometry)
+    s = math.sqrt(0.5 * (1.0 - r))
+    lt = (q - pp) - 2.0 * pp * (s * _cubic_root_h(s))
     if lt > 1e-3 * t:
         f = ((lt - t) * lt + c) * lt - d
         fp = (3.0 * lt - 2.0 * t) * lt + c
@@ -401,6 +434,9 @@ def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
             if abs(step) <= 1e-6 * lt:
                 lt += step
         return math.sqrt(lt)
+    # d / c <= lambda_min (c >= lambda_2 lambda_3), and Newton's method from below the smallest
+    # root of this cubic (concave and increasing there) climbs to it without overshoot: a start
+    # close to the root when lambda_min << lambda_2, at worst lambda_min / 3
     lam = d / c
     for _ in range(200):
         f = ((lam - t) * lam + c) * lam - d
@@ -443,7 +479,8 @@ def _adjugate_apply(C, inv_det, b, y):
 def _lq_factor(M, Q, L):
     """M (3x4) = L Q: rows of Q orthonormal, L lower triangular; Gram-Schmidt applied twice.
 
-    Returns l00 l11 l22 (= sigma_1 sigma_2 sigma_3 of M); zero when a row is dependent.
+    L[k, 3] holds 1 / L[k, k] (0 where L[k, k] = 0). Returns l00 l11 l22 (= sigma_1 sigma_2
+    sigma_3 of M); zero when a row is dependent.
     """
     a0, a1, a2, a3 = M[0, 0], M[0, 1], M[0, 2], M[0, 3]
     l00 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
@@ -488,15 +525,21 @@ def _lq_factor(M, Q, L):
     L[2, 0] = l20
     L[2, 1] = l21
     L[2, 2] = l22
+    # the reciprocals of the diagonal, for the substitutions of _lq_apply (multiplications:
+    # its two solves are a chain of six dependent steps, and a division is 4x a multiply's
+    # latency)
+    L[0, 3] = i0
+    L[1, 3] = i1
+    L[2, 3] = i2
     return l00 * l11 * l22
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _lq_apply(Q, L, b, y):
     """Minimum-norm y of M y = b from :func:`_lq_factor`: L z = b, y = Q^T z."""
-    z0 = b[0] / L[0, 0]
-    z1 = (b[1] - L[1, 0] * z0) / L[1, 1]
-    z2 = (b[2] - L[2, 0] * z0 - L[2, 1] * z1) / L[2, 2]
+    z0 = b[0] * L[0, 3]
+    z1 = (b[1] - L[1, 0] * z0) * L[1, 3]
+    z2 = (b[2] - L[2, 0] * z0 - L[2, 1] * z1) * L[2, 3]
     for j in range(4):
         y[j] = Q[0, j] * z0 + Q[1, j] * z1 + Q[2, j] * z2
 
