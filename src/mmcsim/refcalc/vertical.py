@@ -183,6 +183,35 @@ def _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P1, 
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, k):
+    """Row k of the matrix of :func:`_build_matrix` (the one formula; Vp, Vn the method's voltage).
+
+    Returns the four entries (unknowns I_sum^- = 1, j; I_sum^+ = 1, j) as scalars, so that the
+    3x3 kernel path keeps the matrix in registers.
+    """
+    e = _EA[k]
+    if method != 4:
+        c = e.real
+        sn = e.imag
+        V = Vp * e + Vn * e.conjugate()
+        vr = V.real
+        vi = V.imag
+        return (-2.0 * (vr * c + vi * (-sn)),  # I = conj(e)
+                -2.0 * (vr * sn + vi * c),  # I = j conj(e)
+                -2.0 * (vr * c + vi * sn),  # I = e
+                -2.0 * (vr * (-sn) + vi * c))  # I = j e
+    ec = e.conjugate()
+    V = Vp * e + Vn * ec
+    Isk = Is_p * e + Is_n * ec
+    i1 = 1.0j * ec
+    i3 = 1.0j * e
+    return (vertical_power_phase(V, -2.0 * Z_arm * ec, ec, Isk, 0.0, 0.0),
+            vertical_power_phase(V, -2.0 * Z_arm * i1, i1, Isk, 0.0, 0.0),
+            vertical_power_phase(V, -2.0 * Z_arm * e, e, Isk, 0.0, 0.0),
+            vertical_power_phase(V, -2.0 * Z_arm * i3, i3, Isk, 0.0, 0.0))
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     """Fill the 3x4 matrix M from the identity on unit unknowns.
 
@@ -203,38 +232,8 @@ def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     else:
         Vp = Ud_p
         Vn = Ud_n
-    if method != 4:
-        for k in range(3):
-            e = _EA[k]
-            c = e.real
-            sn = e.imag
-            V = Vp * e + Vn * e.conjugate()
-            vr = V.real
-            vi = V.imag
-            M[k, 0] = -2.0 * (vr * c + vi * (-sn))  # I = conj(e)
-            M[k, 1] = -2.0 * (vr * sn + vi * c)  # I = j conj(e)
-            M[k, 2] = -2.0 * (vr * c + vi * sn)  # I = e
-            M[k, 3] = -2.0 * (vr * (-sn) + vi * c)  # I = j e
-        return
     for k in range(3):
-        e = _EA[k]
-        ec = e.conjugate()
-        V = Vp * e + Vn * ec
-        Isk = Is_p * e + Is_n * ec
-        for j in range(4):
-            if j == 0:
-                Isumk = ec
-            elif j == 1:
-                Isumk = 1.0j * ec
-            elif j == 2:
-                Isumk = e
-            else:
-                Isumk = 1.0j * e
-            if method == 4:
-                Usumk = -2.0 * Z_arm * Isumk
-            else:
-                Usumk = 0.0j
-            M[k, j] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
+        M[k, 0], M[k, 1], M[k, 2], M[k, 3] = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, k)
 
 
 def method_matrix(
@@ -331,18 +330,17 @@ def _gram3(M, n):
 
     The one implementation, used for sigma_min here and by the limiter's damped solve.
     """
-    g00 = g11 = g22 = g01 = g02 = g12 = 0.0
+    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for j in range(n):
-        a0 = M[0, j]
-        a1 = M[1, j]
-        a2 = M[2, j]
-        g00 += a0 * a0
-        g11 += a1 * a1
-        g22 += a2 * a2
-        g01 += a0 * a1
-        g02 += a0 * a2
-        g12 += a1 * a2
-    return g00, g11, g22, g01, g02, g12
+        g = _gram_col(g, M[0, j], M[1, j], M[2, j])
+    return g
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _gram_col(g, a0, a1, a2):
+    """The Gram entries ``g`` = (g00, g11, g22, g01, g02, g12) plus column (a0, a1, a2)."""
+    return (g[0] + a0 * a0, g[1] + a1 * a1, g[2] + a2 * a2,
+            g[3] + a0 * a1, g[4] + a0 * a2, g[5] + a1 * a2)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -455,24 +453,40 @@ def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _adjugate3(M, C):
     """Cofactors C (3x3, in the first 3 columns of a 4x4 scratch) of M[:, :3]; returns det."""
-    C[0, 0] = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
-    C[0, 1] = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
-    C[0, 2] = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
-    C[1, 0] = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
-    C[1, 1] = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
-    C[1, 2] = M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]
-    C[2, 0] = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
-    C[2, 1] = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
-    C[2, 2] = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    return M[0, 0] * C[0, 0] + M[0, 1] * C[0, 1] + M[0, 2] * C[0, 2]
+    (C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2], C[2, 0], C[2, 1], C[2, 2],
+     det) = _cofactors3(M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2],
+                        M[2, 0], M[2, 1], M[2, 2])
+    return det
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _cofactors3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """Cofactors c00 ... c22 (row by row) of the 3x3 matrix (m_ij), then its determinant."""
+    c00 = m11 * m22 - m12 * m21
+    c01 = m12 * m20 - m10 * m22
+    c02 = m10 * m21 - m11 * m20
+    c10 = m02 * m21 - m01 * m22
+    c11 = m00 * m22 - m02 * m20
+    c12 = m01 * m20 - m00 * m21
+    c20 = m01 * m12 - m02 * m11
+    c21 = m02 * m10 - m00 * m12
+    c22 = m00 * m11 - m01 * m10
+    return c00, c01, c02, c10, c11, c12, c20, c21, c22, m00 * c00 + m01 * c01 + m02 * c02
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _adjugate_apply(C, inv_det, b, y):
     """Y = adj(M) b / det(M) = C^T b / det for the cofactors C of :func:`_adjugate3`."""
-    y[0] = (C[0, 0] * b[0] + C[1, 0] * b[1] + C[2, 0] * b[2]) * inv_det
-    y[1] = (C[0, 1] * b[0] + C[1, 1] * b[1] + C[2, 1] * b[2]) * inv_det
-    y[2] = (C[0, 2] * b[0] + C[1, 2] * b[1] + C[2, 2] * b[2]) * inv_det
+    y[0], y[1], y[2] = _cofactor_solve(C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2],
+                                       C[2, 0], C[2, 1], C[2, 2], inv_det, b[0], b[1], b[2])
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det, b0, b1, b2):
+    """(y0, y1, y2) = C^T b / det from the cofactors of :func:`_cofactors3`."""
+    return ((c00 * b0 + c10 * b1 + c20 * b2) * inv_det,
+            (c01 * b0 + c11 * b1 + c21 * b2) * inv_det,
+            (c02 * b0 + c12 * b1 + c22 * b2) * inv_det)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
@@ -778,14 +792,94 @@ def _reference_core(
         out[6] = _norm3(b, bmax)
         out[7] = 1.0
         return
-    n = 4 if (method == 1 or method == 3) else 3
+    if method == 1 or method == 3:
+        _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
+                         M, A, v, b, bn, y, res, dy, col, betas, rcond)
+        return
+    # Methods 0, 2, 4 (3x3): the matrix, its cofactors and the solution in scalars (the
+    # compiler keeps them in registers; through the scratch arrays, which it must assume may
+    # alias, the same arithmetic was 1.5x slower). The same operations in the same order as
+    # the 3x4 path's array kernels (_adjugate3, _gram3, _solve_refined), so bit for bit those.
+    if method == 0:
+        Vp = Ug_p
+        Vn = Ug_n
+    else:
+        Vp = Ud_p
+        Vn = Ud_n
+    m00, m01, m02, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
+    m10, m11, m12, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
+    m20, m21, m22, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
+    s = _absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(
+        0.0, m00), m01), m02), m10), m11), m12), m20), m21), m22)
+    if not s > TINY or not s < np.inf:  # no authority (see _reference_core4)
+        out[6] = _norm3(b, bmax)
+        out[7] = 1.0
+        return
+    inv_s = 1.0 / s
+    m00 *= inv_s
+    m01 *= inv_s
+    m02 *= inv_s
+    m10 *= inv_s
+    m11 *= inv_s
+    m12 *= inv_s
+    m20 *= inv_s
+    m21 *= inv_s
+    m22 *= inv_s
+    fro = math.sqrt(((((((((0.0 + m00 * m00) + m01 * m01) + m02 * m02) + m10 * m10)
+                        + m11 * m11) + m12 * m12) + m20 * m20) + m21 * m21) + m22 * m22)
+    inv_b = 1.0 / bmax if bmax > TINY else 0.0
+    bn0 = b[0] * inv_b
+    bn1 = b[1] * inv_b
+    bn2 = b[2] * inv_b
+    c00, c01, c02, c10, c11, c12, c20, c21, c22, det = _cofactors3(
+        m00, m01, m02, m10, m11, m12, m20, m21, m22)
+    g = _gram_col(_gram_col(_gram_col((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), m00, m10, m20),
+                            m01, m11, m21), m02, m12, m22)
+    r_prod = abs(det)
+    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], r_prod * r_prod)
+    singular = det == 0.0 or smin <= rcond * fro
+    if singular:
+        M[0, 0], M[0, 1], M[0, 2] = m00, m01, m02
+        M[1, 0], M[1, 1], M[1, 2] = m10, m11, m12
+        M[2, 0], M[2, 1], M[2, 2] = m20, m21, m22
+        bn[0], bn[1], bn[2] = bn0, bn1, bn2
+        _svd_solve(M, 3, bn, y, rcond, A, v)
+        y0, y1, y2 = y[0], y[1], y[2]
+    else:
+        # exact solution and one step of iterative refinement (as _solve_refined)
+        inv_det = 1.0 / det
+        y0, y1, y2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
+                                     bn0, bn1, bn2)
+        r0 = ((bn0 - m00 * y0) - m01 * y1) - m02 * y2
+        r1 = ((bn1 - m10 * y0) - m11 * y1) - m12 * y2
+        r2 = ((bn2 - m20 * y0) - m21 * y1) - m22 * y2
+        d0, d1, d2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
+                                     r0, r1, r2)
+        y0 += d0
+        y1 += d1
+        y2 += d2
+    _reference_finish(out, y0, y1, y2, 0.0, m00, m01, m02, 0.0, m10, m11, m12, 0.0,
+                      m20, m21, m22, 0.0, 3, bn0, bn1, bn2, bmax, s, inv_s, imax, smin,
+                      singular)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _absmax(s, a):
+    """max(s, |a|) as the kernel's scans compare (a NaN entry is skipped)."""
+    a = abs(a)
+    return a if a > s else s
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
+                     M, A, v, b, bn, y, res, dy, col, betas, rcond):
+    """The 3x4 (minimum-norm, Methods 1 and 3) path of :func:`_reference_core`, on arrays."""
+    n = 4
     _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
     s = 0.0
     for i in range(3):
         for j in range(n):
-            a = abs(M[i, j])
-            if a > s:
-                s = a
+            s = _absmax(s, M[i, j])
     # no authority: a zero matrix, or one so small (below TINY, as in Method 5) that the
     # reciprocal of its scale would overflow (1 / 2.2e-311 = inf, found by the property test)
     if not s > TINY or not s < np.inf:
@@ -810,13 +904,30 @@ def _reference_core(
         _svd_solve(M, n, bn, y, rcond, A, v)
     else:
         _solve_refined(M, n, A, v, betas, r_prod, bn, y, res, dy)
-    for j in range(n, 4):
-        y[j] = 0.0
+    _reference_finish(out, y[0], y[1], y[2], y[3], M[0, 0], M[0, 1], M[0, 2], M[0, 3],
+                      M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[2, 0], M[2, 1], M[2, 2], M[2, 3],
+                      n, bn[0], bn[1], bn[2], bmax, s, inv_s, imax, smin, singular)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _reference_finish(out, y0, y1, y2, y3, m00, m01, m02, m03, m10, m11, m12, m13,
+                      m20, m21, m22, m23, n, bn0, bn1, bn2, bmax, s, inv_s, imax, smin,
+                      singular):
+    """Limit, undelivered power and outputs of :func:`_reference_core`.
+
+    From the normalised solution y (unknowns I_sum^- re, im, I_sum^+ re, im; y3 = 0 for
+    n = 3) of the normalised matrix m (scale ``s``) and request bn (scale ``bmax``).
+    """
     # guard (should not trigger: |y| <= ~1/(RCOND*fro) by construction)
-    for j in range(4):
-        if not abs(y[j]) < 1e250:
-            y[j] = 0.0
-    pk = _peak_phase_current(y[0], y[1], y[2], y[3])
+    if not abs(y0) < 1e250:
+        y0 = 0.0
+    if not abs(y1) < 1e250:
+        y1 = 0.0
+    if not abs(y2) < 1e250:
+        y2 = 0.0
+    if not abs(y3) < 1e250:
+        y3 = 0.0
+    pk = _peak_phase_current(y0, y1, y2, y3)
     limited = False
     lam = 1.0  # fraction of the normalised solution kept
     if bmax > 0.0 and pk > 0.0 and pk * bmax > imax * s:
@@ -827,11 +938,14 @@ def _reference_core(
     # undelivered power: bmax * ||b_n - lam * M_n y_n||
     und = 0.0
     if bmax > 0.0:
-        for i in range(3):
-            acc = bn[i]
-            for j in range(n):
-                acc -= lam * M[i, j] * y[j]
-            und += acc * acc
+        a0 = ((bn0 - lam * m00 * y0) - lam * m01 * y1) - lam * m02 * y2
+        a1 = ((bn1 - lam * m10 * y0) - lam * m11 * y1) - lam * m12 * y2
+        a2 = ((bn2 - lam * m20 * y0) - lam * m21 * y1) - lam * m22 * y2
+        if n == 4:
+            a0 -= lam * m03 * y3
+            a1 -= lam * m13 * y3
+            a2 -= lam * m23 * y3
+        und = ((0.0 + a0 * a0) + a1 * a1) + a2 * a2
         und = min(bmax * math.sqrt(und), CLIP)
     # physical currents
     if limited:
@@ -840,12 +954,10 @@ def _reference_core(
         f = bmax * inv_s
     else:
         f = 0.0
-    for j in range(4):
-        y[j] = y[j] * f
-    out[0] = y[2]
-    out[1] = y[3]
-    out[2] = y[0]
-    out[3] = y[1]
+    out[0] = y2 * f
+    out[1] = y3 * f
+    out[2] = y0 * f
+    out[3] = y1 * f
     out[4] = 1.0 if limited else 0.0
     out[5] = min(s * smin, CLIP)
     out[6] = und
