@@ -152,6 +152,56 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
             assert np.array_equal(M[:, j], p), (method, j, M[:, j] - p)
 
 
+def test_3x3_register_path_is_the_array_kernels_bit_for_bit():
+    """The 3x3 path of the kernel (Methods 0, 2, 4, in scalars) against the array kernels it
+    stands for (``_build_matrix``, ``_adjugate3``, ``_smallest_sv``, ``_solve_refined``, as the
+    limiter still uses them), step by step in the same order: the same currents and sigma_min
+    to the last bit on unlimited, regular points (docs/benchmarks.md, "3x3 path in registers").
+    """
+    from mmcsim.refcalc.vertical import (
+        _adjugate3,
+        _build_matrix,
+        _smallest_sv,
+        _solve_refined,
+    )
+
+    r = np.random.default_rng(2024)
+    M = np.empty((3, 4))
+    A = np.empty((4, 4))
+    v = np.empty((3, 4))
+    w = np.empty((8, 4))
+    out = np.empty(OUT_SIZE)
+    checked = 0
+    for i in range(600):
+        method = (0, 2, 4)[i % 3]
+        op = random_point()
+        P = r.normal(scale=0.02, size=3)
+        Idc = 0.28 + 0.02 * r.normal(size=3)
+        U0 = 0.01 * r.normal()
+        ac_additive_reference(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"],
+                              op["Is_p"], op["Is_n"], op["Z_arm"], P, Idc, U0, 1e6, out)
+        if out[4] or out[7]:
+            continue  # limited or singular: not the path compared here
+        u0 = 0.0 if method == 0 else U0
+        b = P + 2.0 * u0 * Idc
+        bmax = float(np.max(np.abs(b)))
+        _build_matrix(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"],
+                      op["Is_n"], op["Z_arm"], M, w[6])
+        s = float(np.max(np.abs(M[:, :3])))
+        M[:, :3] *= 1.0 / s
+        bn = b * (1.0 / bmax)
+        det = _adjugate3(M, A)
+        smin = _smallest_sv(M, 3, abs(det))
+        y = np.zeros(4)
+        _solve_refined(M, 3, A, v, w[0], det, bn, y, w[1], w[2])
+        f = bmax * (1.0 / s)
+        assert out[0] == y[2] * f and out[2] == y[0] * f and out[3] == y[1] * f, (i, method)
+        assert out[1] == 0.0
+        assert out[5] == s * smin, (i, method)
+        checked += 1
+    assert checked > 500
+
+
 def test_identity_against_time_domain_brute_force():
     omega = 2 * math.pi * 50
     t = np.arange(4000) / 4000 / 50  # one period
