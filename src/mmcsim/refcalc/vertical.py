@@ -475,18 +475,31 @@ def _cofactors3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _adjugate_apply(C, inv_det, b, y):
-    """Y = adj(M) b / det(M) = C^T b / det for the cofactors C of :func:`_adjugate3`."""
-    y[0], y[1], y[2] = _cofactor_solve(C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2],
-                                       C[2, 0], C[2, 1], C[2, 2], inv_det, b[0], b[1], b[2])
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det, b0, b1, b2):
     """(y0, y1, y2) = C^T b / det from the cofactors of :func:`_cofactors3`."""
     return ((c00 * b0 + c10 * b1 + c20 * b2) * inv_det,
             (c01 * b0 + c11 * b1 + c21 * b2) * inv_det,
             (c02 * b0 + c12 * b1 + c22 * b2) * inv_det)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
+                            m00, m01, m02, m10, m11, m12, m20, m21, m22, b0, b1, b2):
+    """Solution of M y = b from the cofactors and one step of iterative refinement.
+
+    The refinement (the residual solved with the same cofactors) recovers the accuracy that
+    the closed-form 3x3 inverse loses on ill-conditioned (but not rank-deficient) matrices.
+    The one 3x3 solve: :func:`_solve_refined` and the register path of
+    :func:`_reference_core` both call it.
+    """
+    y0, y1, y2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
+                                 b0, b1, b2)
+    r0 = ((b0 - m00 * y0) - m01 * y1) - m02 * y2
+    r1 = ((b1 - m10 * y0) - m11 * y1) - m12 * y2
+    r2 = ((b2 - m20 * y0) - m21 * y1) - m22 * y2
+    d0, d1, d2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
+                                 r0, r1, r2)
+    return y0 + d0, y1 + d1, y2 + d2
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
@@ -580,20 +593,19 @@ def _solve_refined(M, n, A, v, betas, r_prod, b, y, res, dy):
     One step of iterative refinement with the same factors recovers the accuracy that the
     closed-form 3x3 inverse loses on ill-conditioned (but not rank-deficient) matrices.
     """
-    inv_det = 1.0 / r_prod
     if n == 3:
-        _adjugate_apply(A, inv_det, b, y)
-    else:
-        _lq_apply(A, v, b, y)
+        y[0], y[1], y[2] = _cofactor_solve_refined(
+            A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2],
+            1.0 / r_prod, M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2],
+            M[2, 0], M[2, 1], M[2, 2], b[0], b[1], b[2])
+        return
+    _lq_apply(A, v, b, y)
     for i in range(3):
         acc = b[i]
         for j in range(n):
             acc -= M[i, j] * y[j]
         res[i] = acc
-    if n == 3:
-        _adjugate_apply(A, inv_det, res, dy)
-    else:
-        _lq_apply(A, v, res, dy)
+    _lq_apply(A, v, res, dy)
     for j in range(n):
         y[j] += dy[j]
 
@@ -798,8 +810,9 @@ def _reference_core(
         return
     # Methods 0, 2, 4 (3x3): the matrix, its cofactors and the solution in scalars (the
     # compiler keeps them in registers; through the scratch arrays, which it must assume may
-    # alias, the same arithmetic was 1.5x slower). The same operations in the same order as
-    # the 3x4 path's array kernels (_adjugate3, _gram3, _solve_refined), so bit for bit those.
+    # alias, the same arithmetic was 1.5x slower). The same scalar helpers as the array
+    # kernels that the limiter uses (_matrix_row, _cofactors3, _gram_col,
+    # _cofactor_solve_refined), in the same order, so bit for bit those.
     if method == 0:
         Vp = Ug_p
         Vn = Ug_n
@@ -846,18 +859,9 @@ def _reference_core(
         _svd_solve(M, 3, bn, y, rcond, A, v)
         y0, y1, y2 = y[0], y[1], y[2]
     else:
-        # exact solution and one step of iterative refinement (as _solve_refined)
-        inv_det = 1.0 / det
-        y0, y1, y2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
-                                     bn0, bn1, bn2)
-        r0 = ((bn0 - m00 * y0) - m01 * y1) - m02 * y2
-        r1 = ((bn1 - m10 * y0) - m11 * y1) - m12 * y2
-        r2 = ((bn2 - m20 * y0) - m21 * y1) - m22 * y2
-        d0, d1, d2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
-                                     r0, r1, r2)
-        y0 += d0
-        y1 += d1
-        y2 += d2
+        y0, y1, y2 = _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22,
+                                             1.0 / det, m00, m01, m02, m10, m11, m12,
+                                             m20, m21, m22, bn0, bn1, bn2)
     _reference_finish(out, y0, y1, y2, 0.0, m00, m01, m02, 0.0, m10, m11, m12, 0.0,
                       m20, m21, m22, 0.0, 3, bn0, bn1, bn2, bmax, s, inv_s, imax, smin,
                       singular)
