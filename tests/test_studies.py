@@ -76,8 +76,10 @@ def test_fixed_limiter_bit_for_bit(case):
     rounds differently on another CPU). Elsewhere this test is skipped and
     ``test_regression_against_stored_run`` checks the same runs to 1e-6 of each peak. The
     references were regenerated on an AMD EPYC (Zen 1) host when the CI machine changed to
-    one (issue 12; largest change of a stored signal 7.0e-12 of its peak, every status, cause
-    and stop time the same).
+    one, together with the reference kernel's rounding-level changes of issue 12 (largest
+    change of a stored signal 6.9e-12 of its peak against the Intel references; the code
+    change alone, both versions run on the AMD host, 4.7e-12; every status, cause and stop
+    time the same).
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
     here = regression_cases.fp_platform()
