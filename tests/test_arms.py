@@ -189,7 +189,8 @@ def test_arm_sorting_off():
 def test_natural_merge_sort_is_the_stable_sort():
     """The merge sort of the balancing against numpy's stable argsort: random keys with many
     ties (quantised), already sorted, reversed, all equal, a shifted block (the typical
-    balancing input), single elements; the order of equal keys is the previous order."""
+    balancing input), runs interleaving by blocks of equal values, single elements; the order
+    of equal keys is the previous order."""
     from mmcsim.plant.arms import natural_merge_sort
 
     rng = np.random.default_rng(12)
@@ -201,6 +202,11 @@ def test_natural_merge_sort_is_the_stable_sort():
         shifted = base.copy()
         shifted[:k] += 15.0  # the inserted lowest run charged by one balancing period
         cases += [shifted, np.round(shifted), rng.uniform(0, 1, n)]
+        # runs that interleave by blocks of equal values (the merge copies blocks whole):
+        # ties within and across runs, blocks of one to many values
+        blocks = [np.sort(rng.integers(0, 9, rng.integers(1, n + 1))).astype(float)
+                  for _ in range(4)]
+        cases += [np.concatenate(blocks), np.concatenate([np.repeat(blocks[0], 3), blocks[1]])]
     for keys in cases:
         ix = rng.permutation(keys.size).astype(np.int64)  # previous order (tie breaker)
         x = keys.copy()

@@ -213,10 +213,28 @@ _U = np.uint64
 
 
 @njit(cache=True, inline="always", _nrt=False)
+def _elastance_at(od, S, C, ju, pu, uni, s0, c0):
+    """(1/C_i, C_i) of the submodule at position pu of arm ju.
+
+    An arm of equal capacitances (``uni``) has every entry equal to (s0, c0) to the last bit
+    (``S = 1/C`` elementwise), so its loops skip the two gathers through ``order``; the
+    compiler hoists the test out of the loop (two versions of the loop), and the arithmetic
+    is the same.
+    """
+    if uni:
+        return s0, c0
+    i = _U(od[ju, pu])
+    return S[ju, i], C[ju, i]
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def _leave(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j leave the inserted run: their voltages are written back."""
     ju = _U(j)
     Q = st.Q[j]
+    uni = st.uniform[j] != 0
+    s0 = S[ju, 0]
+    c0 = C[ju, 0]
     dw = 0.0
     dS = 0.0
     dEw = 0.0
@@ -224,10 +242,8 @@ def _leave(st, x, od, S, C, j, a, b):
     dE = 0.0
     for p in range(a, b):
         pu = _U(p)
-        i = _U(od[ju, pu])
+        s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
         w = x[ju, pu]
-        s = S[ju, i]
-        c = C[ju, i]
         v = w + Q * s
         x[ju, pu] = v
         dw += w
@@ -247,6 +263,9 @@ def _enter(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken."""
     ju = _U(j)
     Q = st.Q[j]
+    uni = st.uniform[j] != 0
+    s0 = S[ju, 0]
+    c0 = C[ju, 0]
     dw = 0.0
     dS = 0.0
     dEw = 0.0
@@ -255,20 +274,18 @@ def _enter(st, x, od, S, C, j, a, b):
     if Q == 0.0:  # just after a rebase: w = v, nothing to write
         for p in range(a, b):
             pu = _U(p)
-            i = _U(od[ju, pu])
+            s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
             v = x[ju, pu]
-            dS += S[ju, i]
+            dS += s
             dv += v
-            dE += 0.5 * C[ju, i] * v * v
+            dE += 0.5 * c * v * v
         dw = dv
         dEw = dE
     else:
         for p in range(a, b):
             pu = _U(p)
-            i = _U(od[ju, pu])
+            s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
             v = x[ju, pu]
-            s = S[ju, i]
-            c = C[ju, i]
             w = v - Q * s
             x[ju, pu] = w
             dw += w
@@ -338,9 +355,14 @@ def _rebase_fast(st, sm, j):
     x, od, S = sm.x, sm.order, sm.S
     Q = st.Q[j]
     if Q != 0.0:
-        for p in range(st.lo[j], st.hi[j]):
-            pu = _U(p)
-            x[ju, pu] += Q * S[ju, _U(od[ju, pu])]
+        if st.uniform[j] != 0:  # every S[j, i] is S[j, 0]: no gather, and the loop vectorises
+            dq = Q * S[ju, 0]
+            for p in range(st.lo[j], st.hi[j]):
+                x[ju, _U(p)] += dq
+        else:
+            for p in range(st.lo[j], st.hi[j]):
+                pu = _U(p)
+                x[ju, pu] += Q * S[ju, _U(od[ju, pu])]
     w = st.w_ins[j]
     el = st.S[j]
     st.Ew_ins[j] = st.Ew_ins[j] + Q * w + 0.5 * Q * Q * el
@@ -497,18 +519,51 @@ def arms_reset(st, sm):
 # ------------------------------------------------------------------------------------------
 # balancing
 # ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always", _nrt=False)
+def _first_not_below(x, a, b, key, strict):
+    """Smallest t in [a, b] with x[t] >= key (``strict``) or x[t] > key, x ascending on [a, b).
+
+    An exponential search from a (probes a, a+1, a+3, a+7, ...: one mispredicted exit), then a
+    binary search of the bracket written so that the compiler makes its step a conditional
+    move (no branch to mispredict); b if every value is below.
+    """
+    lo = a  # every t < lo has x[t] below the key
+    d = 1
+    hi = b
+    while True:
+        p = lo + d - 1
+        if p >= b:
+            break
+        xp = x[_U(p)]
+        if (xp < key) if strict else (xp <= key):
+            lo = p + 1
+            d <<= 1
+        else:
+            hi = p
+            break
+    n = hi - lo  # the answer is in [lo, hi]; x[hi] is not below the key or hi == b
+    while n > 0:
+        half = n >> 1
+        xm = x[_U(lo + half)]
+        c = int((xm < key) if strict else (xm <= key))  # 0 or 1: arithmetic, not a branch
+        lo += c * (half + 1)
+        n = half - c * (2 * half + 1 - n)
+    return lo
+
+
 @njit(cache=True, _nrt=False)
 def _merge(x, ix, lo, mid, hi, tx, ti):
     """Stable in-place merge of the ascending runs [lo, mid) and [mid, hi) of (x, ix).
 
     The head of the left run that is <= the right run's first value and the tail of the right
     run that is >= the left run's last value are already in place (binary searches); of the
-    rest, the left run is copied to the scratch and merged back (ties: left first).
-    Submodules that shared an insertion history have equal voltages, so the merged order
-    alternates between the runs a few times only (about 6 times per arm at N = 433) and the
-    merge's branches are well predicted. (A merge by blocks found with exponential searches
-    executes 40 % fewer instructions but mispredicts twice as many branches and was 7 %
-    slower per plant step, ``docs/benchmarks.md``.)
+    rest, the left run is copied to the scratch and merged back (ties: left first) by blocks:
+    submodules that shared an insertion history have gained the same voltage, so the merged
+    order alternates between the runs a few times only (about 6 times per arm at N = 433);
+    each block's end is found by :func:`_first_not_below` and the block copied whole. (An
+    element-wise merge compares and branches per element; an earlier block merge whose binary
+    searches branched mispredicted twice as many branches and was slower,
+    ``docs/benchmarks.md``.) The result is the element-wise stable merge's, which is unique.
     """
     xm = x[_U(mid)]
     a = lo
@@ -538,20 +593,27 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
         ti[_U(k)] = ix[_U(lo + k)]
     i = 0
     r = mid
-    o = lo
-    while i < nl and r < hi:
-        xr = x[_U(r)]
-        xi = tx[_U(i)]
-        if xr < xi:
-            x[_U(o)] = xr
-            ix[_U(o)] = ix[_U(r)]
-            r += 1
-        else:
-            x[_U(o)] = xi
-            ix[_U(o)] = ti[_U(i)]
-            i += 1
-        o += 1
-    for k in range(nl - i):  # the rest of the right run is in place
+    o = lo  # o + (nl - i) == r throughout: the left values still to place fill the gap
+    while True:
+        # the right values below the next left value go first (ties: left first)
+        e = _first_not_below(x, r, hi, tx[_U(i)], True)
+        for k in range(e - r):
+            x[_U(o + k)] = x[_U(r + k)]
+            ix[_U(o + k)] = ix[_U(r + k)]
+        o += e - r
+        r = e
+        if r == hi:
+            break
+        # then the left values up to the next right value
+        e = _first_not_below(tx, i, nl, x[_U(r)], False)
+        for k in range(e - i):
+            x[_U(o + k)] = tx[_U(i + k)]
+            ix[_U(o + k)] = ti[_U(i + k)]
+        o += e - i
+        i = e
+        if i == nl:  # the rest of the right run is in place
+            break
+    for k in range(nl - i):
         x[_U(o + k)] = tx[_U(i + k)]
         ix[_U(o + k)] = ti[_U(i + k)]
 
