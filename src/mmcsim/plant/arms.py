@@ -213,28 +213,10 @@ _U = np.uint64
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _elastance_at(od, S, C, ju, pu, uni, s0, c0):
-    """(1/C_i, C_i) of the submodule at position pu of arm ju.
-
-    An arm of equal capacitances (``uni``) has every entry equal to (s0, c0) to the last bit
-    (``S = 1/C`` elementwise), so its loops skip the two gathers through ``order``; the
-    compiler hoists the test out of the loop (two versions of the loop), and the arithmetic
-    is the same.
-    """
-    if uni:
-        return s0, c0
-    i = _U(od[ju, pu])
-    return S[ju, i], C[ju, i]
-
-
-@njit(cache=True, inline="always", _nrt=False)
 def _leave(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j leave the inserted run: their voltages are written back."""
     ju = _U(j)
     Q = st.Q[j]
-    uni = st.uniform[j] != 0
-    s0 = S[ju, 0]
-    c0 = C[ju, 0]
     dw = 0.0
     dS = 0.0
     dEw = 0.0
@@ -242,8 +224,10 @@ def _leave(st, x, od, S, C, j, a, b):
     dE = 0.0
     for p in range(a, b):
         pu = _U(p)
-        s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
+        i = _U(od[ju, pu])
         w = x[ju, pu]
+        s = S[ju, i]
+        c = C[ju, i]
         v = w + Q * s
         x[ju, pu] = v
         dw += w
@@ -263,9 +247,6 @@ def _enter(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken."""
     ju = _U(j)
     Q = st.Q[j]
-    uni = st.uniform[j] != 0
-    s0 = S[ju, 0]
-    c0 = C[ju, 0]
     dw = 0.0
     dS = 0.0
     dEw = 0.0
@@ -274,18 +255,20 @@ def _enter(st, x, od, S, C, j, a, b):
     if Q == 0.0:  # just after a rebase: w = v, nothing to write
         for p in range(a, b):
             pu = _U(p)
-            s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
+            i = _U(od[ju, pu])
             v = x[ju, pu]
-            dS += s
+            dS += S[ju, i]
             dv += v
-            dE += 0.5 * c * v * v
+            dE += 0.5 * C[ju, i] * v * v
         dw = dv
         dEw = dE
     else:
         for p in range(a, b):
             pu = _U(p)
-            s, c = _elastance_at(od, S, C, ju, pu, uni, s0, c0)
+            i = _U(od[ju, pu])
             v = x[ju, pu]
+            s = S[ju, i]
+            c = C[ju, i]
             w = v - Q * s
             x[ju, pu] = w
             dw += w
@@ -520,12 +503,29 @@ def arms_reset(st, sm):
 # balancing
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always", _nrt=False)
+def _bisect(x, lo, hi, key, strict):
+    """Smallest t in [lo, hi] with x[t] >= key (``strict``) or x[t] > key, given that every
+    t < lo is below the key and x[hi] is not (or hi is the end); x ascending.
+
+    Each step is arithmetic on the comparison's 0 or 1, not a branch: the compiler makes it a
+    conditional update, and the search mispredicts nothing but its loop exit.
+    """
+    n = hi - lo
+    while n > 0:
+        half = n >> 1
+        xm = x[_U(lo + half)]
+        c = int((xm < key) if strict else (xm <= key))
+        lo += c * (half + 1)
+        n = half - c * (2 * half + 1 - n)
+    return lo
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def _first_not_below(x, a, b, key, strict):
     """Smallest t in [a, b] with x[t] >= key (``strict``) or x[t] > key, x ascending on [a, b).
 
-    An exponential search from a (probes a, a+1, a+3, a+7, ...: one mispredicted exit), then a
-    binary search of the bracket written so that the compiler makes its step a conditional
-    move (no branch to mispredict); b if every value is below.
+    An exponential search from a (probes a, a+1, a+3, a+7, ...: one mispredicted exit), then
+    :func:`_bisect` of the bracket; b if every value is below.
     """
     lo = a  # every t < lo has x[t] below the key
     d = 1
@@ -541,14 +541,7 @@ def _first_not_below(x, a, b, key, strict):
         else:
             hi = p
             break
-    n = hi - lo  # the answer is in [lo, hi]; x[hi] is not below the key or hi == b
-    while n > 0:
-        half = n >> 1
-        xm = x[_U(lo + half)]
-        c = int((xm < key) if strict else (xm <= key))  # 0 or 1: arithmetic, not a branch
-        lo += c * (half + 1)
-        n = half - c * (2 * half + 1 - n)
-    return lo
+    return _bisect(x, lo, hi, key, strict)
 
 
 @njit(cache=True, _nrt=False)
@@ -565,6 +558,8 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
     searches branched mispredicted twice as many branches and was slower,
     ``docs/benchmarks.md``.) The result is the element-wise stable merge's, which is unique.
     """
+    # the trims search long ranges, where a branch's speculation beats the dependent chain of
+    # conditional updates (measured): plain binary searches
     xm = x[_U(mid)]
     a = lo
     b = mid
