@@ -504,9 +504,9 @@ def arms_reset(st, sm):
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always", _nrt=False)
 def _bisect(x, lo, hi, key, strict):
-    """Smallest t in [lo, hi] with x[t] >= key (``strict``) or x[t] > key, given that every
-    t < lo is below the key and x[hi] is not (or hi is the end); x ascending.
+    """Smallest t in [lo, hi] with x[t] >= key (``strict``) or x[t] > key; x ascending.
 
+    Every t < lo is below the key, and x[hi] is not (or hi is the end); x[hi] is not read.
     Each step is arithmetic on the comparison's 0 or 1, not a branch: the compiler makes it a
     conditional update, and the search mispredicts nothing but its loop exit.
     """
