@@ -216,3 +216,22 @@ def test_natural_merge_sort_is_the_stable_sort():
         perm = np.argsort(keys, kind="stable")
         np.testing.assert_array_equal(x, keys[perm])
         np.testing.assert_array_equal(ix, ix0[perm])
+
+
+def test_natural_merge_sort_terminates_on_nan():
+    """A NaN makes the comparisons inconsistent; the sort must still end with a permutation
+    of its input (the merge by blocks takes at least one value per block)."""
+    from mmcsim.plant.arms import natural_merge_sort
+
+    rng = np.random.default_rng(3)
+    for n in (5, 50, 433):
+        for _ in range(20):
+            keys = np.sort(rng.uniform(0.0, 10.0, n))
+            keys[: n // 2] += 3.0
+            keys[rng.integers(0, n, 1 + n // 50)] = np.nan
+            x = keys.copy()
+            ix = np.arange(n, dtype=np.int64)
+            natural_merge_sort(x, ix, np.zeros(n), np.zeros(n, np.int64),
+                               np.zeros(n + 2, np.int64))
+            np.testing.assert_array_equal(np.sort(ix), np.arange(n))
+            np.testing.assert_array_equal(x, keys[ix])

@@ -591,7 +591,9 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
     o = lo  # o + (nl - i) == r throughout: the left values still to place fill the gap
     while True:
         # the right values below the next left value go first (ties: left first)
-        e = _first_not_below(x, r, hi, tx[_U(i)], True)
+        # (each block is non-empty by the trims; max() keeps the loop finite should a NaN
+        # make the comparisons inconsistent)
+        e = max(_first_not_below(x, r, hi, tx[_U(i)], True), r + 1)
         for k in range(e - r):
             x[_U(o + k)] = x[_U(r + k)]
             ix[_U(o + k)] = ix[_U(r + k)]
@@ -600,7 +602,7 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
         if r == hi:
             break
         # then the left values up to the next right value
-        e = _first_not_below(tx, i, nl, x[_U(r)], False)
+        e = max(_first_not_below(tx, i, nl, x[_U(r)], False), i + 1)
         for k in range(e - i):
             x[_U(o + k)] = tx[_U(i + k)]
             ix[_U(o + k)] = ti[_U(i + k)]
