@@ -544,6 +544,17 @@ def _first_not_below(x, a, b, key, strict):
     return _bisect(x, lo, hi, key, strict)
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _move(dx, dix, o, sx, six, s, n):
+    """Copy n (value, index) pairs from (sx, six)[s:] to (dx, dix)[o:].
+
+    In ascending order, so a move to the left within one array is safe.
+    """
+    for k in range(n):
+        dx[_U(o + k)] = sx[_U(s + k)]
+        dix[_U(o + k)] = six[_U(s + k)]
+
+
 @njit(cache=True, _nrt=False)
 def _merge(x, ix, lo, mid, hi, tx, ti):
     """Stable in-place merge of the ascending runs [lo, mid) and [mid, hi) of (x, ix).
@@ -583,9 +594,7 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
             b = c
     hi = a
     nl = mid - lo
-    for k in range(nl):
-        tx[_U(k)] = x[_U(lo + k)]
-        ti[_U(k)] = ix[_U(lo + k)]
+    _move(tx, ti, 0, x, ix, lo, nl)
     i = 0
     r = mid
     o = lo  # o + (nl - i) == r throughout: the left values still to place fill the gap
@@ -594,25 +603,19 @@ def _merge(x, ix, lo, mid, hi, tx, ti):
         # (each block is non-empty by the trims; max() keeps the loop finite should a NaN
         # make the comparisons inconsistent)
         e = max(_first_not_below(x, r, hi, tx[_U(i)], True), r + 1)
-        for k in range(e - r):
-            x[_U(o + k)] = x[_U(r + k)]
-            ix[_U(o + k)] = ix[_U(r + k)]
+        _move(x, ix, o, x, ix, r, e - r)
         o += e - r
         r = e
         if r == hi:
             break
         # then the left values up to the next right value
         e = max(_first_not_below(tx, i, nl, x[_U(r)], False), i + 1)
-        for k in range(e - i):
-            x[_U(o + k)] = tx[_U(i + k)]
-            ix[_U(o + k)] = ti[_U(i + k)]
+        _move(x, ix, o, tx, ti, i, e - i)
         o += e - i
         i = e
         if i == nl:  # the rest of the right run is in place
             break
-    for k in range(nl - i):
-        x[_U(o + k)] = tx[_U(i + k)]
-        ix[_U(o + k)] = ti[_U(i + k)]
+    _move(x, ix, o, tx, ti, i, nl - i)
 
 
 @njit(cache=True, _nrt=False)
