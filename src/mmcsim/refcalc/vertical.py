@@ -503,17 +503,22 @@ def _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_factor(M, Q, L):
-    """M (3x4) = L Q: rows of Q orthonormal, L lower triangular; Gram-Schmidt applied twice.
+def _lq_rows(r0, r1, r2):
+    """M (3x4, rows r0 r1 r2) = L Q: rows of Q orthonormal, L lower triangular.
 
-    L[k, 3] holds 1 / L[k, k] (0 where L[k, k] = 0). Returns l00 l11 l22 (= sigma_1 sigma_2
-    sigma_3 of M); zero when a row is dependent.
+    Gram-Schmidt applied twice (as orthogonal as Householder's). Returns the rows q0, q1, q2 of
+    Q and ``l`` = (l00, l10, l11, l20, l21, l22, i0, i1, i2), where i_k = 1 / l_kk (0 where
+    l_kk = 0) for the substitutions of :func:`_lq_solve` (multiplications: its two solves are
+    a chain of six dependent steps, and a division is 4x a multiply's latency). l00 l11 l22 =
+    sigma_1 sigma_2 sigma_3 of M; zero when a row is dependent. The one LQ factorisation, in
+    scalars (tuples) so that the kernel's 3x4 path keeps it in registers;
+    :func:`_lq_factor` stores it for the array callers.
     """
-    a0, a1, a2, a3 = M[0, 0], M[0, 1], M[0, 2], M[0, 3]
+    a0, a1, a2, a3 = r0
     l00 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
     i0 = 1.0 / l00 if l00 > 0.0 else 0.0
     q00, q01, q02, q03 = a0 * i0, a1 * i0, a2 * i0, a3 * i0
-    b0, b1, b2, b3 = M[1, 0], M[1, 1], M[1, 2], M[1, 3]
+    b0, b1, b2, b3 = r1
     l10 = 0.0
     for _ in range(2):
         c = b0 * q00 + b1 * q01 + b2 * q02 + b3 * q03
@@ -525,7 +530,7 @@ def _lq_factor(M, Q, L):
     l11 = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
     i1 = 1.0 / l11 if l11 > 0.0 else 0.0
     q10, q11, q12, q13 = b0 * i1, b1 * i1, b2 * i1, b3 * i1
-    d0, d1, d2, d3 = M[2, 0], M[2, 1], M[2, 2], M[2, 3]
+    d0, d1, d2, d3 = r2
     l20 = 0.0
     l21 = 0.0
     for _ in range(2):
@@ -543,32 +548,60 @@ def _lq_factor(M, Q, L):
         d3 -= c * q13
     l22 = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
     i2 = 1.0 / l22 if l22 > 0.0 else 0.0
-    Q[0, 0], Q[0, 1], Q[0, 2], Q[0, 3] = q00, q01, q02, q03
-    Q[1, 0], Q[1, 1], Q[1, 2], Q[1, 3] = q10, q11, q12, q13
-    Q[2, 0], Q[2, 1], Q[2, 2], Q[2, 3] = d0 * i2, d1 * i2, d2 * i2, d3 * i2
-    L[0, 0] = l00
-    L[1, 0] = l10
-    L[1, 1] = l11
-    L[2, 0] = l20
-    L[2, 1] = l21
-    L[2, 2] = l22
-    # the reciprocals of the diagonal, for the substitutions of _lq_apply (multiplications:
-    # its two solves are a chain of six dependent steps, and a division is 4x a multiply's
-    # latency)
-    L[0, 3] = i0
-    L[1, 3] = i1
-    L[2, 3] = i2
-    return l00 * l11 * l22
+    return ((q00, q01, q02, q03), (q10, q11, q12, q13), (d0 * i2, d1 * i2, d2 * i2, d3 * i2),
+            (l00, l10, l11, l20, l21, l22, i0, i1, i2))
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_apply(Q, L, b, y):
-    """Minimum-norm y of M y = b from :func:`_lq_factor`: L z = b, y = Q^T z."""
-    z0 = b[0] * L[0, 3]
-    z1 = (b[1] - L[1, 0] * z0) * L[1, 3]
-    z2 = (b[2] - L[2, 0] * z0 - L[2, 1] * z1) * L[2, 3]
+def _lq_factor(M, Q, L):
+    """:func:`_lq_rows` of the 3x4 M, stored for the array callers (the limiter).
+
+    Q in rows 0-2, L lower triangular with L[k, 3] = 1 / L[k, k]. Returns l00 l11 l22
+    (= sigma_1 sigma_2 sigma_3 of M).
+    """
+    q0, q1, q2, lq = _lq_rows((M[0, 0], M[0, 1], M[0, 2], M[0, 3]),
+                              (M[1, 0], M[1, 1], M[1, 2], M[1, 3]),
+                              (M[2, 0], M[2, 1], M[2, 2], M[2, 3]))
     for j in range(4):
-        y[j] = Q[0, j] * z0 + Q[1, j] * z1 + Q[2, j] * z2
+        Q[0, j] = q0[j]
+        Q[1, j] = q1[j]
+        Q[2, j] = q2[j]
+    L[0, 0] = lq[0]
+    L[1, 0] = lq[1]
+    L[1, 1] = lq[2]
+    L[2, 0] = lq[3]
+    L[2, 1] = lq[4]
+    L[2, 2] = lq[5]
+    L[0, 3] = lq[6]
+    L[1, 3] = lq[7]
+    L[2, 3] = lq[8]
+    return lq[0] * lq[2] * lq[5]
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _lq_solve(q0, q1, q2, lq, b0, b1, b2):
+    """Minimum-norm (y0, y1, y2, y3) of M y = b from :func:`_lq_rows`: L z = b, y = Q^T z."""
+    z0 = b0 * lq[6]
+    z1 = (b1 - lq[1] * z0) * lq[7]
+    z2 = (b2 - lq[3] * z0 - lq[4] * z1) * lq[8]
+    return (q0[0] * z0 + q1[0] * z1 + q2[0] * z2, q0[1] * z0 + q1[1] * z1 + q2[1] * z2,
+            q0[2] * z0 + q1[2] * z1 + q2[2] * z2, q0[3] * z0 + q1[3] * z1 + q2[3] * z2)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, b0, b1, b2):
+    """Minimum-norm solution of M y = b (rows r0 r1 r2) from :func:`_lq_rows`, refined once.
+
+    The residual solved with the same factors, as :func:`_cofactor_solve_refined` does for
+    the 3x3 case. The one 3x4 solve: :func:`_solve_refined` and the register path of
+    :func:`_reference_core4` both call it.
+    """
+    y0, y1, y2, y3 = _lq_solve(q0, q1, q2, lq, b0, b1, b2)
+    e0 = (((b0 - r0[0] * y0) - r0[1] * y1) - r0[2] * y2) - r0[3] * y3
+    e1 = (((b1 - r1[0] * y0) - r1[1] * y1) - r1[2] * y2) - r1[3] * y3
+    e2 = (((b2 - r2[0] * y0) - r2[1] * y1) - r2[2] * y2) - r2[3] * y3
+    d0, d1, d2, d3 = _lq_solve(q0, q1, q2, lq, e0, e1, e2)
+    return y0 + d0, y1 + d1, y2 + d2, y3 + d3
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
@@ -599,15 +632,12 @@ def _solve_refined(M, n, A, v, betas, r_prod, b, y, res, dy):
             1.0 / r_prod, M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2],
             M[2, 0], M[2, 1], M[2, 2], b[0], b[1], b[2])
         return
-    _lq_apply(A, v, b, y)
-    for i in range(3):
-        acc = b[i]
-        for j in range(n):
-            acc -= M[i, j] * y[j]
-        res[i] = acc
-    _lq_apply(A, v, res, dy)
-    for j in range(n):
-        y[j] += dy[j]
+    y[0], y[1], y[2], y[3] = _lq_solve_refined(
+        (A[0, 0], A[0, 1], A[0, 2], A[0, 3]), (A[1, 0], A[1, 1], A[1, 2], A[1, 3]),
+        (A[2, 0], A[2, 1], A[2, 2], A[2, 3]),
+        (v[0, 0], v[1, 0], v[1, 1], v[2, 0], v[2, 1], v[2, 2], v[0, 3], v[1, 3], v[2, 3]),
+        (M[0, 0], M[0, 1], M[0, 2], M[0, 3]), (M[1, 0], M[1, 1], M[1, 2], M[1, 3]),
+        (M[2, 0], M[2, 1], M[2, 2], M[2, 3]), b[0], b[1], b[2])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -877,40 +907,72 @@ def _absmax(s, a):
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
                      M, A, v, b, bn, y, res, dy, col, betas, rcond):
-    """The 3x4 (minimum-norm, Methods 1 and 3) path of :func:`_reference_core`, on arrays."""
-    n = 4
-    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
+    """The 3x4 (minimum-norm, Methods 1 and 3) path of :func:`_reference_core`, in scalars.
+
+    As the 3x3 path: the matrix rows, the LQ factors and the solution held in tuples of
+    scalars (registers), from the same helpers as the array kernels (:func:`_matrix_row`,
+    :func:`_lq_rows`, :func:`_gram_col`, :func:`_lq_solve_refined`) in the same order, so bit
+    for bit those; the singular case (truncated SVD) runs on the arrays.
+    """
+    if method == 1:
+        Vp = Ug_p
+        Vn = Ug_n
+    else:
+        Vp = Ud_p
+        Vn = Ud_n
+    r0 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
+    r1 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
+    r2 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
     s = 0.0
-    for i in range(3):
-        for j in range(n):
-            s = _absmax(s, M[i, j])
+    for j in range(4):
+        s = _absmax(s, r0[j])
+    for j in range(4):
+        s = _absmax(s, r1[j])
+    for j in range(4):
+        s = _absmax(s, r2[j])
     # no authority: a zero matrix, or one so small (below TINY, as in Method 5) that the
     # reciprocal of its scale would overflow (1 / 2.2e-311 = inf, found by the property test)
     if not s > TINY or not s < np.inf:
         out[6] = _norm3(b, bmax)
         out[7] = 1.0
         return
-    fro = 0.0
     inv_s = 1.0 / s
-    for i in range(3):
-        for j in range(n):
-            M[i, j] *= inv_s
-            fro += M[i, j] * M[i, j]
+    r0 = (r0[0] * inv_s, r0[1] * inv_s, r0[2] * inv_s, r0[3] * inv_s)
+    r1 = (r1[0] * inv_s, r1[1] * inv_s, r1[2] * inv_s, r1[3] * inv_s)
+    r2 = (r2[0] * inv_s, r2[1] * inv_s, r2[2] * inv_s, r2[3] * inv_s)
+    fro = 0.0
+    for j in range(4):
+        fro += r0[j] * r0[j]
+    for j in range(4):
+        fro += r1[j] * r1[j]
+    for j in range(4):
+        fro += r2[j] * r2[j]
     fro = math.sqrt(fro)
     # a request below TINY is none (its reciprocal would overflow)
     inv_b = 1.0 / bmax if bmax > TINY else 0.0
-    for k in range(3):
-        bn[k] = b[k] * inv_b
-    r_prod = _factor(M, n, A, v, betas)
-    smin = _smallest_sv(M, n, abs(r_prod))
+    bn0 = b[0] * inv_b
+    bn1 = b[1] * inv_b
+    bn2 = b[2] * inv_b
+    q0, q1, q2, lq = _lq_rows(r0, r1, r2)
+    r_prod = abs(lq[0] * lq[2] * lq[5])
+    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for j in range(4):
+        g = _gram_col(g, r0[j], r1[j], r2[j])
+    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], r_prod * r_prod)
     singular = r_prod == 0.0 or smin <= rcond * fro
     if singular:
-        _svd_solve(M, n, bn, y, rcond, A, v)
+        for j in range(4):
+            M[0, j] = r0[j]
+            M[1, j] = r1[j]
+            M[2, j] = r2[j]
+        bn[0], bn[1], bn[2] = bn0, bn1, bn2
+        _svd_solve(M, 4, bn, y, rcond, A, v)
+        y0, y1, y2, y3 = y[0], y[1], y[2], y[3]
     else:
-        _solve_refined(M, n, A, v, betas, r_prod, bn, y, res, dy)
-    _reference_finish(out, y[0], y[1], y[2], y[3], M[0, 0], M[0, 1], M[0, 2], M[0, 3],
-                      M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[2, 0], M[2, 1], M[2, 2], M[2, 3],
-                      n, bn[0], bn[1], bn[2], bmax, s, inv_s, imax, smin, singular)
+        y0, y1, y2, y3 = _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, bn0, bn1, bn2)
+    _reference_finish(out, y0, y1, y2, y3, r0[0], r0[1], r0[2], r0[3], r1[0], r1[1], r1[2],
+                      r1[3], r2[0], r2[1], r2[2], r2[3], 4, bn0, bn1, bn2, bmax, s, inv_s,
+                      imax, smin, singular)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
