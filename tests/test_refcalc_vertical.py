@@ -152,15 +152,15 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
             assert np.array_equal(M[:, j], p), (method, j, M[:, j] - p)
 
 
-def test_3x3_register_path_is_the_array_kernels_bit_for_bit():
-    """The 3x3 path of the kernel (Methods 0, 2, 4, in scalars) against the array kernels it
-    stands for (``_build_matrix``, ``_adjugate3``, ``_smallest_sv``, ``_solve_refined``, as the
-    limiter still uses them), step by step in the same order: the same currents and sigma_min
-    to the last bit on unlimited, regular points (docs/benchmarks.md, "3x3 path in registers").
+def test_register_paths_are_the_array_kernels_bit_for_bit():
+    """The kernel's scalar paths, 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1, 3), against the
+    array kernels they stand for (``_build_matrix``, ``_factor``, ``_smallest_sv``,
+    ``_solve_refined``), step by step in the same order: the same currents and sigma_min to the
+    last bit on unlimited, regular points (docs/benchmarks.md, "3x3 path in registers").
     """
     from mmcsim.refcalc.vertical import (
-        _adjugate3,
         _build_matrix,
+        _factor,
         _smallest_sv,
         _solve_refined,
     )
@@ -172,8 +172,9 @@ def test_3x3_register_path_is_the_array_kernels_bit_for_bit():
     w = np.empty((8, 4))
     out = np.empty(OUT_SIZE)
     checked = 0
-    for i in range(600):
-        method = (0, 2, 4)[i % 3]
+    for i in range(1000):
+        method = i % 5
+        n = 4 if method in (1, 3) else 3
         op = random_point()
         P = r.normal(scale=0.02, size=3)
         Idc = 0.28 + 0.02 * r.normal(size=3)
@@ -187,19 +188,19 @@ def test_3x3_register_path_is_the_array_kernels_bit_for_bit():
         bmax = float(np.max(np.abs(b)))
         _build_matrix(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"],
                       op["Is_n"], op["Z_arm"], M, w[6])
-        s = float(np.max(np.abs(M[:, :3])))
-        M[:, :3] *= 1.0 / s
+        s = float(np.max(np.abs(M[:, :n])))
+        M[:, :n] *= 1.0 / s
         bn = b * (1.0 / bmax)
-        det = _adjugate3(M, A)
-        smin = _smallest_sv(M, 3, abs(det))
+        r_prod = _factor(M, n, A, v, w[0])
+        smin = _smallest_sv(M, n, abs(r_prod))
         y = np.zeros(4)
-        _solve_refined(M, 3, A, v, w[0], det, bn, y, w[1], w[2])
+        _solve_refined(M, n, A, v, w[0], r_prod, bn, y, w[1], w[2])
         f = bmax * (1.0 / s)
         assert out[0] == y[2] * f and out[2] == y[0] * f and out[3] == y[1] * f, (i, method)
-        assert out[1] == 0.0
+        assert out[1] == y[3] * f, (i, method)
         assert out[5] == s * smin, (i, method)
         checked += 1
-    assert checked > 500
+    assert checked > 800
 
 
 def test_identity_against_time_domain_brute_force():

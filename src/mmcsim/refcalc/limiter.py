@@ -69,16 +69,18 @@ from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.vertical import (
     CLIP,
     RCOND,
-    _build_matrix,
-    _factor,
-    _gram3,
+    _cofactor_solve_refined,
+    _cofactors3,
+    _gram_col,
+    _lq_rows,
+    _lq_solve_refined,
     _mag,
+    _matrix_row,
     _method_ac_power,
     _norm3,
     _sc,
     _sf,
-    _smallest_sv,
-    _solve_refined,
+    _smallest_eig_gram,
     _svd_solve,
 )
 
@@ -471,22 +473,27 @@ def _phase_levers(M, g):
     (tested) without evaluating the identity a second time.
     """
     for k in range(3):
-        g[k] = math.sqrt(M[k, 2] * M[k, 2] + M[k, 3] * M[k, 3])
+        g[k] = _phase_lever((M[k, 0], M[k, 1], M[k, 2], M[k, 3]))
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _damped_solve(M, n, bn, lam_n, y):
-    """Damped solution y = M^T (M M^T + lam_n^2 I)^{-1} bn of the 3 x n matrix M (Cholesky)."""
-    l2 = lam_n * lam_n
-    g00, g11, g22, g01, g02, g12 = _gram3(M, n)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _phase_lever(row):
+    """|w_k| of :func:`_phase_levers` from the row (4 entries) of phase k: the one formula."""
+    return math.sqrt(row[2] * row[2] + row[3] * row[3])
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _damped_coefficients(g00, g11, g22, g01, g02, g12, l2, bn0, bn1, bn2):
+    """Cholesky solve c = (G + l2 I)^{-1} bn, G = M M^T (entries g..); the damped y is M^T c.
+
+    Returns (ok, c0, c1, c2); ``ok`` is False when G + l2 I has no positive pivot (then the
+    damped solution is zero). The one damped solve, in scalars (the limiter's register path).
+    """
     g00 += l2
     g11 += l2
     g22 += l2
-    # Cholesky G = L L^T
     if not g00 > 0.0:
-        for j in range(4):
-            y[j] = 0.0
-        return
+        return False, 0.0, 0.0, 0.0
     l00 = math.sqrt(g00)
     l10 = g01 / l00
     l20 = g02 / l00
@@ -499,16 +506,13 @@ def _damped_solve(M, n, bn, lam_n, y):
     if not d2 > 0.0:
         d2 = 1e-300
     l22 = math.sqrt(d2)
-    z0 = bn[0] / l00
-    z1 = (bn[1] - l10 * z0) / l11
-    z2 = (bn[2] - l20 * z0 - l21 * z1) / l22
+    z0 = bn0 / l00
+    z1 = (bn1 - l10 * z0) / l11
+    z2 = (bn2 - l20 * z0 - l21 * z1) / l22
     c2 = z2 / l22
     c1 = (z1 - l21 * c2) / l11
     c0 = (z0 - l10 * c1 - l20 * c2) / l00
-    for j in range(4):
-        y[j] = 0.0
-    for j in range(n):
-        y[j] = M[0, j] * c0 + M[1, j] * c1 + M[2, j] * c2
+    return True, c0, c1, c2
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -567,12 +571,24 @@ def limited_reference_core(
     clipped = False
     for k in range(3):
         res[k] = b[k]
-    _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col)
+    # the matrix, its factors and the solution in scalars (registers), as in the reference
+    # kernel's paths (vertical._reference_core): the same helpers in the same order as the
+    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined), so bit for bit
+    # those; the singular case (truncated SVD) runs on the arrays
+    if method == 0 or method == 1:
+        Vp = Ug_p
+        Vn = Ug_n
+    else:
+        Vp = Ud_p
+        Vn = Ud_n
+    r0 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
+    r1 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
+    r2 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
     if rule == RULE_CLIP:
-        _phase_levers(M, g)
         for k in range(3):
+            rk = r0 if k == 0 else (r1 if k == 1 else r2)
             imk = imx0 if k == 0 else (imx1 if k == 1 else imx2)
-            cap = g[k] * imk
+            cap = _phase_lever(rk) * imk
             if res[k] > cap:
                 res[k] = cap
                 clipped = True
@@ -580,9 +596,9 @@ def limited_reference_core(
                 res[k] = -cap
                 clipped = True
     s = 0.0
-    for i in range(3):
+    for rk in (r0, r1, r2):
         for j in range(n):
-            a = abs(M[i, j])
+            a = abs(rk[j])
             if a > s:
                 s = a
     if not s > 0.0 or not s < np.inf:
@@ -590,30 +606,67 @@ def limited_reference_core(
         out[7] = 1.0
         out[8] = 0.0
         return
+    r0 = (r0[0] / s, r0[1] / s, r0[2] / s, r0[3] / s)
+    r1 = (r1[0] / s, r1[1] / s, r1[2] / s, r1[3] / s)
+    r2 = (r2[0] / s, r2[1] / s, r2[2] / s, r2[3] / s)
     fro = 0.0
-    for i in range(3):
+    for rk in (r0, r1, r2):
         for j in range(n):
-            M[i, j] /= s
-            fro += M[i, j] * M[i, j]
+            fro += rk[j] * rk[j]
     fro = math.sqrt(fro)
     bmax = 0.0
     for k in range(3):
         if abs(res[k]) > bmax:
             bmax = abs(res[k])
-    for k in range(3):
-        bn[k] = res[k] / bmax if bmax > 0.0 else 0.0
-    r_prod = _factor(M, n, A, v, betas)
-    smin = _smallest_sv(M, n, abs(r_prod))
+    bn0 = res[0] / bmax if bmax > 0.0 else 0.0
+    bn1 = res[1] / bmax if bmax > 0.0 else 0.0
+    bn2 = res[2] / bmax if bmax > 0.0 else 0.0
+    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for j in range(n):
+        g = _gram_col(g, r0[j], r1[j], r2[j])
+    if n == 3:
+        c00, c01, c02, c10, c11, c12, c20, c21, c22, r_prod = _cofactors3(
+            r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
+        q0, q1, q2, lq = r0, r1, r2, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    else:
+        q0, q1, q2, lq = _lq_rows(r0, r1, r2)
+        r_prod = lq[0] * lq[2] * lq[5]
+        c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    a_prod = abs(r_prod)
+    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], a_prod * a_prod)
     singular = r_prod == 0.0 or smin <= rcond * fro
+    y0 = y1 = y2 = y3 = 0.0
     if rule == RULE_DAMP:
         # lambda in the normalised units: M/s (b/bmax cancels)
-        _damped_solve(M, n, bn, lam / s, y)
+        lam_n = lam / s
+        ok, c0, c1, c2 = _damped_coefficients(g[0], g[1], g[2], g[3], g[4], g[5],
+                                              lam_n * lam_n, bn0, bn1, bn2)
+        if ok:
+            y0 = r0[0] * c0 + r1[0] * c1 + r2[0] * c2
+            y1 = r0[1] * c0 + r1[1] * c1 + r2[1] * c2
+            y2 = r0[2] * c0 + r1[2] * c1 + r2[2] * c2
+            if n == 4:
+                y3 = r0[3] * c0 + r1[3] * c1 + r2[3] * c2
     elif singular:
+        for j in range(4):
+            M[0, j] = r0[j]
+            M[1, j] = r1[j]
+            M[2, j] = r2[j]
+        bn[0], bn[1], bn[2] = bn0, bn1, bn2
         _svd_solve(M, n, bn, y, rcond, A, v)
+        y0, y1, y2 = y[0], y[1], y[2]
+        if n == 4:
+            y3 = y[3]
+    elif n == 3:
+        y0, y1, y2 = _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22,
+                                             1.0 / r_prod, r0[0], r0[1], r0[2], r1[0], r1[1],
+                                             r1[2], r2[0], r2[1], r2[2], bn0, bn1, bn2)
     else:
-        _solve_refined(M, n, A, v, betas, r_prod, bn, y, dy, res)
-    for j in range(n, 4):
-        y[j] = 0.0
+        y0, y1, y2, y3 = _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, bn0, bn1, bn2)
+    y[0] = y0
+    y[1] = y1
+    y[2] = y2
+    y[3] = y3
     for j in range(4):
         if not abs(y[j]) < 1e250:
             y[j] = 0.0
