@@ -243,6 +243,15 @@ def _leave(st, x, od, S, C, j, a, b):
 
 
 @njit(cache=True, inline="always", _nrt=False)
+def _fresh_sums(x, od, S, C, ju, p, dS, dv, dE):
+    """The sums of :func:`_enter` plus position p of arm ju when Q = 0 (w = v, nothing written)."""
+    pu = _U(p)
+    i = _U(od[ju, pu])
+    v = x[ju, pu]
+    return dS + S[ju, i], dv + v, dE + 0.5 * C[ju, i] * v * v
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def _enter(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken."""
     ju = _U(j)
@@ -254,12 +263,7 @@ def _enter(st, x, od, S, C, j, a, b):
     dE = 0.0
     if Q == 0.0:  # just after a rebase: w = v, nothing to write
         for p in range(a, b):
-            pu = _U(p)
-            i = _U(od[ju, pu])
-            v = x[ju, pu]
-            dS += S[ju, i]
-            dv += v
-            dE += 0.5 * C[ju, i] * v * v
+            dS, dv, dE = _fresh_sums(x, od, S, C, ju, p, dS, dv, dE)
         dw = dv
         dEw = dE
     else:
@@ -276,11 +280,87 @@ def _enter(st, x, od, S, C, j, a, b):
             dEw += 0.5 * c * w * w
             dv += v
             dE += 0.5 * c * v * v
+    _enter_sums(st, j, dw, dS, dEw, dv, dE)
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _enter_sums(st, j, dw, dS, dEw, dv, dE):
+    """Sums of positions that joined the inserted run of arm j, moved from bypassed to inserted."""
     st.w_ins[j] += dw
     st.S[j] += dS
     st.Ew_ins[j] += dEw
     st.v_byp[j] -= dv
     st.E_byp[j] -= dE
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _fresh(st, j, a, b):
+    """Whether inserting a..b-1 into arm j is one :func:`_enter` with Q = 0 (nothing inserted).
+
+    The case of every arm just after a balancing instant that moved its positions; such arms
+    can be inserted in pairs (:func:`_insert_fresh_pair`).
+    """
+    lo = st.lo[j]
+    return lo == st.hi[j] and st.Q[j] == 0.0 and a < b and not (a < lo < b)
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _insert_fresh_pair(st, x, od, S, C, j, a, b, k, c, d):
+    """:func:`_set_inserted` of a..b-1 into arm j and c..d-1 into arm k, both :func:`_fresh`.
+
+    The same sums in the same order per arm as :func:`_enter` (so the same bits), but the two
+    arms' positions interleaved: each sum is a chain of dependent additions, and one arm's three
+    chains leave the adder idle for most of its latency; two arms' six fill it.
+    """
+    _record_edge(st, j, a)
+    _record_edge(st, j, b)
+    _record_edge(st, k, c)
+    _record_edge(st, k, d)
+    ju = _U(j)
+    ku = _U(k)
+    dSj = dvj = dEj = 0.0
+    dSk = dvk = dEk = 0.0
+    m = min(b - a, d - c)
+    if st.uniform[j] != 0 and st.uniform[k] != 0:
+        # equal capacitances: S and C are those of position 0 (the same values as the
+        # gathers': no gather, and 0.5 C is the product the gathered form computes first)
+        Sj = S[ju, 0]
+        Sk = S[ku, 0]
+        hj = 0.5 * C[ju, 0]
+        hk = 0.5 * C[ku, 0]
+        for t in range(m):
+            v = x[ju, _U(a + t)]
+            dSj += Sj
+            dvj += v
+            dEj += hj * v * v
+            v = x[ku, _U(c + t)]
+            dSk += Sk
+            dvk += v
+            dEk += hk * v * v
+        for p in range(a + m, b):
+            v = x[ju, _U(p)]
+            dSj += Sj
+            dvj += v
+            dEj += hj * v * v
+        for p in range(c + m, d):
+            v = x[ku, _U(p)]
+            dSk += Sk
+            dvk += v
+            dEk += hk * v * v
+    else:
+        for t in range(m):
+            dSj, dvj, dEj = _fresh_sums(x, od, S, C, ju, a + t, dSj, dvj, dEj)
+            dSk, dvk, dEk = _fresh_sums(x, od, S, C, ku, c + t, dSk, dvk, dEk)
+        for p in range(a + m, b):
+            dSj, dvj, dEj = _fresh_sums(x, od, S, C, ju, p, dSj, dvj, dEj)
+        for p in range(c + m, d):
+            dSk, dvk, dEk = _fresh_sums(x, od, S, C, ku, p, dSk, dvk, dEk)
+    _enter_sums(st, j, dvj, dSj, dEj, dvj, dEj)
+    _enter_sums(st, k, dvk, dSk, dEk, dvk, dEk)
+    st.lo[j] = a
+    st.hi[j] = b
+    st.lo[k] = c
+    st.hi[k] = d
 
 
 @njit(cache=True, inline="always", _nrt=False)
@@ -758,6 +838,8 @@ def arms_insert(st, sm, u_ref, i_arm):
         return
     N = st.N
     x, od, S, C = sm.x, sm.order, sm.S, sm.C  # once: each access of a member costs refcounts
+    jp = -1  # an arm inserting from empty (after a balancing instant), waiting for a pair
+    ap = 0
     for j in range(6):
         uref = u_ref[j]
         vbar = st.v_sum[j] / N
@@ -770,8 +852,20 @@ def arms_insert(st, sm, u_ref, i_arm):
         chg = i_arm[j] >= 0.0
         st.charging[j] = 1 if chg else 0
         a = 0 if chg else N - n
-        _set_inserted(st, x, od, S, C, j, a, a + n)
+        if _fresh(st, j, a, a + n):
+            if jp < 0:
+                jp = j
+                ap = a
+                continue
+            _insert_fresh_pair(st, x, od, S, C, jp, ap, ap + st.n_ins[jp], j, a, a + n)
+            st.u_arm[jp] = st.w_ins[jp] + st.Q[jp] * st.S[jp]
+            jp = -1
+        else:
+            _set_inserted(st, x, od, S, C, j, a, a + n)
         st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
+    if jp >= 0:
+        _set_inserted(st, x, od, S, C, jp, ap, ap + st.n_ins[jp])
+        st.u_arm[jp] = st.w_ins[jp] + st.Q[jp] * st.S[jp]
 
 
 # ------------------------------------------------------------------------------------------
