@@ -252,6 +252,17 @@ def _fresh_sums(x, od, S, C, ju, p, dS, dv, dE):
 
 
 @njit(cache=True, inline="always", _nrt=False)
+def _fresh_sums_uniform(x, ju, p, S0, h0, dS, dv, dE):
+    """:func:`_fresh_sums` for an arm of equal capacitances: S0 = S[ju, 0], h0 = 0.5 C[ju, 0].
+
+    The same values as the gathered form (0.5 C is the product it computes first), without
+    the gathers through ``order``.
+    """
+    v = x[ju, _U(p)]
+    return dS + S0, dv + v, dE + h0 * v * v
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def _enter(st, x, od, S, C, j, a, b):
     """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken."""
     ju = _U(j)
@@ -309,8 +320,10 @@ def _insert_fresh_pair(st, x, od, S, C, j, a, b, k, c, d):
     """:func:`_set_inserted` of a..b-1 into arm j and c..d-1 into arm k, both :func:`_fresh`.
 
     The same sums in the same order per arm as :func:`_enter` (so the same bits), but the two
-    arms' positions interleaved: each sum is a chain of dependent additions, and one arm's three
-    chains leave the adder idle for most of its latency; two arms' six fill it.
+    arms' positions interleaved, so that the two arms' chains of dependent additions overlap,
+    and, for arms of equal capacitances, without the gathers of S and C. Measured at N = 433
+    (``docs/benchmarks.md``): the interleaving alone made the re-insertion about 9 % faster,
+    with the gathers dropped its instructions fell by a quarter and the plant step by ~6 %.
     """
     _record_edge(st, j, a)
     _record_edge(st, j, b)
@@ -322,31 +335,18 @@ def _insert_fresh_pair(st, x, od, S, C, j, a, b, k, c, d):
     dSk = dvk = dEk = 0.0
     m = min(b - a, d - c)
     if st.uniform[j] != 0 and st.uniform[k] != 0:
-        # equal capacitances: S and C are those of position 0 (the same values as the
-        # gathers': no gather, and 0.5 C is the product the gathered form computes first)
+        # equal capacitances: S and C are those of position 0 (no gathers)
         Sj = S[ju, 0]
         Sk = S[ku, 0]
         hj = 0.5 * C[ju, 0]
         hk = 0.5 * C[ku, 0]
         for t in range(m):
-            v = x[ju, _U(a + t)]
-            dSj += Sj
-            dvj += v
-            dEj += hj * v * v
-            v = x[ku, _U(c + t)]
-            dSk += Sk
-            dvk += v
-            dEk += hk * v * v
+            dSj, dvj, dEj = _fresh_sums_uniform(x, ju, a + t, Sj, hj, dSj, dvj, dEj)
+            dSk, dvk, dEk = _fresh_sums_uniform(x, ku, c + t, Sk, hk, dSk, dvk, dEk)
         for p in range(a + m, b):
-            v = x[ju, _U(p)]
-            dSj += Sj
-            dvj += v
-            dEj += hj * v * v
+            dSj, dvj, dEj = _fresh_sums_uniform(x, ju, p, Sj, hj, dSj, dvj, dEj)
         for p in range(c + m, d):
-            v = x[ku, _U(p)]
-            dSk += Sk
-            dvk += v
-            dEk += hk * v * v
+            dSk, dvk, dEk = _fresh_sums_uniform(x, ku, p, Sk, hk, dSk, dvk, dEk)
     else:
         for t in range(m):
             dSj, dvj, dEj = _fresh_sums(x, od, S, C, ju, a + t, dSj, dvj, dEj)
