@@ -273,8 +273,14 @@ def _enter(st, x, od, S, C, j, a, b):
     dv = 0.0
     dE = 0.0
     if Q == 0.0:  # just after a rebase: w = v, nothing to write
-        for p in range(a, b):
-            dS, dv, dE = _fresh_sums(x, od, S, C, ju, p, dS, dv, dE)
+        if st.uniform[j] != 0:
+            S0 = S[ju, 0]
+            h0 = 0.5 * C[ju, 0]
+            for p in range(a, b):
+                dS, dv, dE = _fresh_sums_uniform(x, ju, p, S0, h0, dS, dv, dE)
+        else:
+            for p in range(a, b):
+                dS, dv, dE = _fresh_sums(x, od, S, C, ju, p, dS, dv, dE)
         dw = dv
         dEw = dE
     else:

@@ -75,7 +75,7 @@ from mmcsim.refcalc.vertical import (
     _lq_rows,
     _lq_solve_refined,
     _mag,
-    _matrix_row,
+    _matrix_rows,
     _method_ac_power,
     _norm3,
     _sc,
@@ -575,15 +575,7 @@ def limited_reference_core(
     # kernel's paths (vertical._reference_core): the same helpers in the same order as the
     # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined), so bit for bit
     # those; the singular case (truncated SVD) runs on the arrays
-    if method == 0 or method == 1:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
-    r0 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
-    r1 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
-    r2 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
+    r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     if rule == RULE_CLIP:
         for k in range(3):
             rk = r0 if k == 0 else (r1 if k == 1 else r2)

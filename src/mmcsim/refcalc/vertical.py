@@ -124,15 +124,21 @@ def vertical_power_phase(U_diff, U_sum, I_sum, I_s, U0dc, I_sum_dc):
     )
 
 
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n):
+    """The phasors (positive, negative sequence) of the voltage a method's model uses.
+
+    The grid's for Methods 0 and 1, the differential voltage for Methods 2-4.
+    """
+    if method == 0 or method == 1:
+        return Ug_p, Ug_n
+    return Ud_p, Ud_n
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P):
     """AC part of the identity (no U_diff^0DC term) as seen by ``method``; writes P[0..2]."""
-    if method == 0 or method == 1:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
+    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
     for k in range(3):
         e = _EA[k]
         ec = e.conjugate()
@@ -157,12 +163,7 @@ def _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P1, 
     phase voltage and grid current are formed once for both; every value is computed by the
     same operations as two calls of :func:`_method_ac_power` (bit for bit, tested).
     """
-    if method == 0 or method == 1:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
+    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
     one = 1.0 + 0.0j
     zero = 0.0j
     for k in range(3):
@@ -212,6 +213,15 @@ def _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, k):
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm):
+    """The three rows (4-tuples, :func:`_matrix_row`) of the method's matrix."""
+    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
+    return (_matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0),
+            _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1),
+            _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2))
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     """Fill the 3x4 matrix M from the identity on unit unknowns.
 
@@ -226,14 +236,9 @@ def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
     exact zeros), which gives the values of the identity to the last bit, up to the sign of an
     entry that is exactly zero (tested).
     """
-    if method == 0 or method == 1:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
+    rows = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     for k in range(3):
-        M[k, 0], M[k, 1], M[k, 2], M[k, 3] = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, k)
+        M[k, 0], M[k, 1], M[k, 2], M[k, 3] = rows[k]
 
 
 def method_matrix(
@@ -843,15 +848,10 @@ def _reference_core(
     # alias, the same arithmetic was 1.5x slower). The same scalar helpers as the array
     # kernels that the limiter uses (_matrix_row, _cofactors3, _gram_col,
     # _cofactor_solve_refined), in the same order, so bit for bit those.
-    if method == 0:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
-    m00, m01, m02, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
-    m10, m11, m12, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
-    m20, m21, m22, _x = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
+    r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
+    m00, m01, m02 = r0[0], r0[1], r0[2]
+    m10, m11, m12 = r1[0], r1[1], r1[2]
+    m20, m21, m22 = r2[0], r2[1], r2[2]
     s = _absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(
         0.0, m00), m01), m02), m10), m11), m12), m20), m21), m22)
     if not s > TINY or not s < np.inf:  # no authority (see _reference_core4)
@@ -914,15 +914,7 @@ def _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bm
     :func:`_lq_rows`, :func:`_gram_col`, :func:`_lq_solve_refined`) in the same order, so bit
     for bit those; the singular case (truncated SVD) runs on the arrays.
     """
-    if method == 1:
-        Vp = Ug_p
-        Vn = Ug_n
-    else:
-        Vp = Ud_p
-        Vn = Ud_n
-    r0 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0)
-    r1 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1)
-    r2 = _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2)
+    r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     s = 0.0
     for j in range(4):
         s = _absmax(s, r0[j])
