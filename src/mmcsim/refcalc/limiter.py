@@ -573,8 +573,10 @@ def limited_reference_core(
         res[k] = b[k]
     # the matrix, its factors and the solution in scalars (registers), as in the reference
     # kernel's paths (vertical._reference_core): the same helpers in the same order as the
-    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined), so bit for bit
-    # those; the singular case (truncated SVD) runs on the arrays
+    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined) that this kernel
+    # used before, so bit for bit those (checked on typical and extreme points, every rule
+    # and method; docs/benchmarks.md); the singular case (truncated SVD) runs on the arrays.
+    # The scratch M, A, v, bn and y serve that case and the tail; betas and g are unused.
     r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     if rule == RULE_CLIP:
         for k in range(3):
