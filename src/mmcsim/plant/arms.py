@@ -143,6 +143,11 @@ class Submodules(NamedTuple):
         Scratch of the merge sort (indices).
     runs : ndarray of int64, shape (N + 2,)
         Scratch of the merge sort (run boundaries).
+    S_sum : ndarray, shape (6, N + 1)
+        ``S_sum[j, k]``: ``S[j, 0]`` added k times to 0.0, in order. For an arm of equal
+        capacitances it is the elastance of k inserted submodules as the sum over them rounds
+        it (the re-insertion after a balancing instant reads it instead of summing, the same
+        bits).
     """
 
     x: np.ndarray
@@ -152,6 +157,7 @@ class Submodules(NamedTuple):
     tx: np.ndarray
     ti: np.ndarray
     runs: np.ndarray
+    S_sum: np.ndarray
 
 
 def make_submodules(v: np.ndarray, C: np.ndarray) -> Submodules:
@@ -175,8 +181,12 @@ def make_submodules(v: np.ndarray, C: np.ndarray) -> Submodules:
     C = np.array(C, dtype=np.float64, copy=True)
     n = x.shape[1]
     order = np.tile(np.arange(n, dtype=np.int64), (6, 1))
-    return Submodules(x, order, C, 1.0 / C, np.zeros(n), np.zeros(n, np.int64),
-                      np.zeros(n + 2, np.int64))
+    S = 1.0 / C
+    S_sum = np.zeros((6, n + 1))
+    for k in range(n):  # serially, as a sum over the inserted submodules rounds it
+        S_sum[:, k + 1] = S_sum[:, k] + S[:, 0]
+    return Submodules(x, order, C, S, np.zeros(n), np.zeros(n, np.int64),
+                      np.zeros(n + 2, np.int64), S_sum)
 
 
 def submodule_voltages(st: np.void, sm: Submodules) -> np.ndarray:
@@ -252,14 +262,14 @@ def _fresh_sums(x, od, S, C, ju, p, dS, dv, dE):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _fresh_sums_uniform(x, ju, p, S0, h0, dS, dv, dE):
-    """:func:`_fresh_sums` for an arm of equal capacitances: S0 = S[ju, 0], h0 = 0.5 C[ju, 0].
+def _fresh_sums_uniform(x, ju, p, h0, dv, dE):
+    """:func:`_fresh_sums` for an arm of equal capacitances (h0 = 0.5 C[ju, 0]), without dS.
 
     The same values as the gathered form (0.5 C is the product it computes first), without
-    the gathers through ``order``.
+    the gathers through ``order``; the elastance sum is read from ``Submodules.S_sum``.
     """
     v = x[ju, _U(p)]
-    return dS + S0, dv + v, dE + h0 * v * v
+    return dv + v, dE + h0 * v * v
 
 
 @njit(cache=True, inline="always", _nrt=False)
@@ -277,7 +287,8 @@ def _enter(st, x, od, S, C, j, a, b):
             S0 = S[ju, 0]
             h0 = 0.5 * C[ju, 0]
             for p in range(a, b):
-                dS, dv, dE = _fresh_sums_uniform(x, ju, p, S0, h0, dS, dv, dE)
+                dS += S0
+                dv, dE = _fresh_sums_uniform(x, ju, p, h0, dv, dE)
         else:
             for p in range(a, b):
                 dS, dv, dE = _fresh_sums(x, od, S, C, ju, p, dS, dv, dE)
@@ -315,58 +326,72 @@ def _fresh(st, j, a, b):
     """Whether inserting a..b-1 into arm j is one :func:`_enter` with Q = 0 (nothing inserted).
 
     The case of every arm just after a balancing instant that moved its positions; such arms
-    can be inserted in pairs (:func:`_insert_fresh_pair`).
+    are inserted three at a time (:func:`_insert_fresh`).
     """
     lo = st.lo[j]
     return lo == st.hi[j] and st.Q[j] == 0.0 and a < b and not (a < lo < b)
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _insert_fresh_pair(st, x, od, S, C, j, a, b, k, c, d):
-    """:func:`_set_inserted` of a..b-1 into arm j and c..d-1 into arm k, both :func:`_fresh`.
+def _insert_fresh(st, x, od, S, C, Ss, j1, a1, l1, j2, a2, l2, j3, a3, l3):
+    """:func:`_set_inserted` of l_k positions from a_k into arm j_k, k = 1..3, all :func:`_fresh`.
 
-    The same sums in the same order per arm as :func:`_enter` (so the same bits), but the two
-    arms' positions interleaved, so that the two arms' chains of dependent additions overlap,
-    and, for arms of equal capacitances, without the gathers of S and C. Measured at N = 433
-    (``docs/benchmarks.md``): the interleaving alone made the re-insertion about 9 % faster,
-    with the gathers dropped its instructions fell by a quarter and the plant step by ~6 %.
+    The lengths ascend (l1 <= l2 <= l3); a member of length 0 is absent (its j is any arm).
+    The same sums in the same order per arm as :func:`_enter` (so the same bits), with the
+    arms' positions interleaved so that their chains of dependent additions overlap: three
+    arms while all three have positions left, then two, then one. For arms of equal
+    capacitances there are no gathers of S and C, and the elastance sum is read from
+    ``Ss`` (``Submodules.S_sum``) instead of being a third chain. Measured at N = 433
+    (``docs/benchmarks.md``).
     """
+    u1 = _U(j1)
+    u2 = _U(j2)
+    u3 = _U(j3)
+    v1 = E1 = v2 = E2 = v3 = E3 = 0.0
+    if st.uniform[j1] != 0 and st.uniform[j2] != 0 and st.uniform[j3] != 0:
+        # equal capacitances: C is that of position 0 (no gathers)
+        h1 = 0.5 * C[u1, 0]
+        h2 = 0.5 * C[u2, 0]
+        h3 = 0.5 * C[u3, 0]
+        for t in range(l1):
+            v1, E1 = _fresh_sums_uniform(x, u1, a1 + t, h1, v1, E1)
+            v2, E2 = _fresh_sums_uniform(x, u2, a2 + t, h2, v2, E2)
+            v3, E3 = _fresh_sums_uniform(x, u3, a3 + t, h3, v3, E3)
+        for t in range(l1, l2):
+            v2, E2 = _fresh_sums_uniform(x, u2, a2 + t, h2, v2, E2)
+            v3, E3 = _fresh_sums_uniform(x, u3, a3 + t, h3, v3, E3)
+        for t in range(l2, l3):
+            v3, E3 = _fresh_sums_uniform(x, u3, a3 + t, h3, v3, E3)
+        S1 = Ss[u1, _U(l1)]
+        S2 = Ss[u2, _U(l2)]
+        S3 = Ss[u3, _U(l3)]
+    else:
+        S1 = S2 = S3 = 0.0
+        for t in range(l1):
+            S1, v1, E1 = _fresh_sums(x, od, S, C, u1, a1 + t, S1, v1, E1)
+            S2, v2, E2 = _fresh_sums(x, od, S, C, u2, a2 + t, S2, v2, E2)
+            S3, v3, E3 = _fresh_sums(x, od, S, C, u3, a3 + t, S3, v3, E3)
+        for t in range(l1, l2):
+            S2, v2, E2 = _fresh_sums(x, od, S, C, u2, a2 + t, S2, v2, E2)
+            S3, v3, E3 = _fresh_sums(x, od, S, C, u3, a3 + t, S3, v3, E3)
+        for t in range(l2, l3):
+            S3, v3, E3 = _fresh_sums(x, od, S, C, u3, a3 + t, S3, v3, E3)
+    if l1 > 0:
+        _fresh_done(st, j1, a1, a1 + l1, S1, v1, E1)
+    if l2 > 0:
+        _fresh_done(st, j2, a2, a2 + l2, S2, v2, E2)
+    _fresh_done(st, j3, a3, a3 + l3, S3, v3, E3)
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _fresh_done(st, j, a, b, dS, dv, dE):
+    """The bookkeeping of :func:`_set_inserted` after a fresh insertion of a..b-1 into arm j."""
     _record_edge(st, j, a)
     _record_edge(st, j, b)
-    _record_edge(st, k, c)
-    _record_edge(st, k, d)
-    ju = _U(j)
-    ku = _U(k)
-    dSj = dvj = dEj = 0.0
-    dSk = dvk = dEk = 0.0
-    m = min(b - a, d - c)
-    if st.uniform[j] != 0 and st.uniform[k] != 0:
-        # equal capacitances: S and C are those of position 0 (no gathers)
-        Sj = S[ju, 0]
-        Sk = S[ku, 0]
-        hj = 0.5 * C[ju, 0]
-        hk = 0.5 * C[ku, 0]
-        for t in range(m):
-            dSj, dvj, dEj = _fresh_sums_uniform(x, ju, a + t, Sj, hj, dSj, dvj, dEj)
-            dSk, dvk, dEk = _fresh_sums_uniform(x, ku, c + t, Sk, hk, dSk, dvk, dEk)
-        for p in range(a + m, b):
-            dSj, dvj, dEj = _fresh_sums_uniform(x, ju, p, Sj, hj, dSj, dvj, dEj)
-        for p in range(c + m, d):
-            dSk, dvk, dEk = _fresh_sums_uniform(x, ku, p, Sk, hk, dSk, dvk, dEk)
-    else:
-        for t in range(m):
-            dSj, dvj, dEj = _fresh_sums(x, od, S, C, ju, a + t, dSj, dvj, dEj)
-            dSk, dvk, dEk = _fresh_sums(x, od, S, C, ku, c + t, dSk, dvk, dEk)
-        for p in range(a + m, b):
-            dSj, dvj, dEj = _fresh_sums(x, od, S, C, ju, p, dSj, dvj, dEj)
-        for p in range(c + m, d):
-            dSk, dvk, dEk = _fresh_sums(x, od, S, C, ku, p, dSk, dvk, dEk)
-    _enter_sums(st, j, dvj, dSj, dEj, dvj, dEj)
-    _enter_sums(st, k, dvk, dSk, dEk, dvk, dEk)
+    _enter_sums(st, j, dv, dS, dE, dv, dE)
     st.lo[j] = a
     st.hi[j] = b
-    st.lo[k] = c
-    st.hi[k] = d
+    st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
 
 
 @njit(cache=True, inline="always", _nrt=False)
@@ -843,9 +868,9 @@ def arms_insert(st, sm, u_ref, i_arm):
             st.S[j] = m * m / C_arm
         return
     N = st.N
-    x, od, S, C = sm.x, sm.order, sm.S, sm.C  # once: each access of a member costs refcounts
-    jp = -1  # an arm inserting from empty (after a balancing instant), waiting for a pair
-    ap = 0
+    # once: each access of a member costs refcounts
+    x, od, S, C, Ss = sm.x, sm.order, sm.S, sm.C, sm.S_sum
+    fresh = 0  # bit j: arm j inserts from empty (after a balancing instant), see below
     for j in range(6):
         uref = u_ref[j]
         vbar = st.v_sum[j] / N
@@ -859,19 +884,51 @@ def arms_insert(st, sm, u_ref, i_arm):
         st.charging[j] = 1 if chg else 0
         a = 0 if chg else N - n
         if _fresh(st, j, a, a + n):
-            if jp < 0:
-                jp = j
-                ap = a
-                continue
-            _insert_fresh_pair(st, x, od, S, C, jp, ap, ap + st.n_ins[jp], j, a, a + n)
-            st.u_arm[jp] = st.w_ins[jp] + st.Q[jp] * st.S[jp]
-            jp = -1
+            fresh |= 1 << j
         else:
             _set_inserted(st, x, od, S, C, j, a, a + n)
-        st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
-    if jp >= 0:
-        _set_inserted(st, x, od, S, C, jp, ap, ap + st.n_ins[jp])
-        st.u_arm[jp] = st.w_ins[jp] + st.Q[jp] * st.S[jp]
+            st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
+    if fresh != 0:
+        _insert_fresh_arms(st, x, od, S, C, Ss, fresh, N)
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _insert_fresh_arms(st, x, od, S, C, Ss, fresh, N):
+    """Insert the fresh arms (bit j of ``fresh``: arm j) three at a time, by ascending length.
+
+    Sorted by length, each group of :func:`_insert_fresh` has its arms' positions to
+    interleave for as long as possible; the longest arms go together, and a group of fewer
+    than three holds the shortest. The ranks are counted without branches (a search for the
+    shortest arm mispredicted about a dozen branches per balancing instant).
+    """
+    perm = 0  # arm of rank r in bits 3r .. 3r+2
+    nf = 0
+    for j in range(6):
+        if fresh & (1 << j):
+            nj = st.n_ins[j]
+            r = 0
+            for k in range(6):  # fresh arms shorter than j, or as long and before it
+                nk = st.n_ins[k]
+                r += ((fresh >> k) & 1) & (int(nk < nj) | (int(nk == nj) & int(k < j)))
+            perm |= j << (3 * r)
+            nf += 1
+    top = nf
+    while top > 0:
+        j3 = (perm >> (3 * (top - 1))) & 7
+        j2 = (perm >> (3 * (top - 2))) & 7 if top >= 2 else j3
+        j1 = (perm >> (3 * (top - 3))) & 7 if top >= 3 else j3
+        l3 = st.n_ins[j3]
+        l2 = st.n_ins[j2] if top >= 2 else 0
+        l1 = st.n_ins[j1] if top >= 3 else 0
+        _insert_fresh(st, x, od, S, C, Ss, j1, _start(st, j1, N), l1, j2, _start(st, j2, N),
+                      l2, j3, _start(st, j3, N), l3)
+        top -= 3
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _start(st, j, N):
+    """First inserted position of arm j from its held insertion."""
+    return 0 if st.charging[j] != 0 else N - st.n_ins[j]
 
 
 # ------------------------------------------------------------------------------------------
