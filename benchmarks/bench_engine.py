@@ -309,16 +309,18 @@ def compile_probe(model: str, controller: str = "paper") -> None:
 
 
 def measure_compile(model: str, controller: str = "paper") -> dict:
-    """Cold compile (empty NUMBA_CACHE_DIR) and cached load, each in a fresh process."""
+    """Cold compile (empty NUMBA_CACHE_DIR) and cached load, each in a fresh process.
+
+    Both use the same temporary cache folder: the second process loads what the first
+    compiled. (Until 2026-12-24 the cached probe used numba's default folder in the source
+    tree instead, so the first model's "cached" figure was a second cold compile.)
+    """
     res = {}
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
-        for label, cache in (("cold", tmp), ("cached", None)):
+        for label in ("cold", "cached"):
             e = dict(env)
-            if cache is not None:
-                e["NUMBA_CACHE_DIR"] = cache
-            else:
-                e.pop("NUMBA_CACHE_DIR", None)
+            e["NUMBA_CACHE_DIR"] = tmp
             out = subprocess.run([sys.executable, __file__, "--_compile-probe", model,
                                   "--controller", controller],
                                  capture_output=True, text=True, env=e, check=True)

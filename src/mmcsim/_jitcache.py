@@ -6,7 +6,7 @@ edit of, say, ``control/controller.py`` the cached loop would silently keep the 
 :func:`invalidate_stale` guards against that: it fingerprints every module of the package
 that defines compiled functions and, when the fingerprint differs from the one stored beside
 the cache, empties the cache index of every compiled function of the package, so that the next
-call recompiles (about 20 s) instead of running stale code.
+call recompiles (about a minute) instead of running stale code.
 """
 
 from __future__ import annotations
