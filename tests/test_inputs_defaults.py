@@ -120,7 +120,8 @@ def test_compilation_is_announced(tmp_path, capsys, monkeypatch):
     args = ["run", "ac_C", "--set", "sim.t_end=0.03", "--set", "fault.t_start=0.01",
             "--set", "fault.t_clear=0.02", "--no-figure"]
     assert cli.main([*args, "--out", str(tmp_path / "a")]) == 0
-    assert "compiling the simulation engine (first run only, about a minute)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "compiling the simulation engine (first run only, about a minute)" in err
     assert cli.main([*args, "--out", str(tmp_path / "b"), "-q"]) == 0
     assert "compiling" not in capsys.readouterr().err
     monkeypatch.undo()
