@@ -146,8 +146,8 @@ class Submodules(NamedTuple):
     S_sum : ndarray, shape (6, N + 1)
         ``S_sum[j, k]``: ``S[j, 0]`` added k times to 0.0, in order. For an arm of equal
         capacitances it is the elastance of k inserted submodules as the sum over them rounds
-        it (the re-insertion after a balancing instant reads it instead of summing, the same
-        bits).
+        it (positions that join an inserted run with no charge yet, Q = 0, as after a
+        balancing instant, read it instead of summing: the same bits).
     """
 
     x: np.ndarray
@@ -273,8 +273,11 @@ def _fresh_sums_uniform(x, ju, p, h0, dv, dE):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _enter(st, x, od, S, C, j, a, b):
-    """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken."""
+def _enter(st, x, od, S, C, Ss, j, a, b):
+    """Positions a..b-1 of arm j join the inserted run: their charge stamp is taken.
+
+    ``Ss``: ``Submodules.S_sum``, the elastance sum of an arm of equal capacitances.
+    """
     ju = _U(j)
     Q = st.Q[j]
     dw = 0.0
@@ -284,10 +287,9 @@ def _enter(st, x, od, S, C, j, a, b):
     dE = 0.0
     if Q == 0.0:  # just after a rebase: w = v, nothing to write
         if st.uniform[j] != 0:
-            S0 = S[ju, 0]
+            dS = Ss[ju, _U(b - a)]
             h0 = 0.5 * C[ju, 0]
             for p in range(a, b):
-                dS += S0
                 dv, dE = _fresh_sums_uniform(x, ju, p, h0, dv, dE)
         else:
             for p in range(a, b):
@@ -408,7 +410,7 @@ def _record_edge(st, j, e):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _set_inserted(st, x, od, S, C, j, a, b):
+def _set_inserted(st, x, od, S, C, Ss, j, a, b):
     """Make positions a..b-1 the inserted run of arm j: O(positions that change)."""
     lo = st.lo[j]
     hi = st.hi[j]
@@ -425,10 +427,10 @@ def _set_inserted(st, x, od, S, C, j, a, b):
         _leave(st, x, od, S, C, j, s, hi)
     e = min(b, lo)
     if a < e:
-        _enter(st, x, od, S, C, j, a, e)
+        _enter(st, x, od, S, C, Ss, j, a, e)
     s = max(a, hi)
     if s < b:
-        _enter(st, x, od, S, C, j, s, b)
+        _enter(st, x, od, S, C, Ss, j, s, b)
     st.lo[j] = a
     st.hi[j] = b
     if a == b:  # nothing inserted: no round-off residue in the inserted sums
@@ -886,7 +888,7 @@ def arms_insert(st, sm, u_ref, i_arm):
         if _fresh(st, j, a, a + n):
             fresh |= 1 << j
         else:
-            _set_inserted(st, x, od, S, C, j, a, a + n)
+            _set_inserted(st, x, od, S, C, Ss, j, a, a + n)
             st.u_arm[j] = st.w_ins[j] + st.Q[j] * st.S[j]
     if fresh != 0:
         _insert_fresh_arms(st, x, od, S, C, Ss, fresh, N)
