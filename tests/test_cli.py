@@ -291,5 +291,5 @@ def test_top_level_help_lists_every_command(capsys):
 
 def test_python_dash_m():
     r = subprocess.run([sys.executable, "-m", "mmcsim", "list", "models"], capture_output=True,
-                       text=True, timeout=120)
+                       text=True)
     assert r.returncode == 0 and "averaged" in r.stdout

@@ -32,7 +32,7 @@ def test_example_runs_short(name, tmp_path):
     repo_figures = {p: p.stat().st_mtime_ns for p in (ROOT / "docs" / "figures").glob("*")}
     out = tmp_path / FILE_OUT[name] if name in FILE_OUT else tmp_path
     r = subprocess.run([sys.executable, str(ROOT / "examples" / name), "--short", "--out",
-                        str(out)], capture_output=True, text=True, timeout=300, env=env,
+                        str(out)], capture_output=True, text=True, env=env,
                        cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     for f in EXAMPLES[name]:

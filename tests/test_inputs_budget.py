@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +20,24 @@ def result(tmp_path_factory):
     return out / "result.nc"
 
 
+def _no_work(*a, **k):
+    raise AssertionError("the work started: a refusal must come before any simulation or "
+                         "export")
+
+
 def _quick_refusal(argv, capsys, *needles):
-    t0 = time.perf_counter()
-    rc = cli.main(argv)
+    """Run a command that must be refused before any work: no simulation, no export stream.
+
+    "Quick" is checked by what runs, not by the wall clock (a loaded machine is slow, a
+    refusal that starts the simulation is wrong at any speed).
+    """
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("mmcsim.studies.scenario.simulate", _no_work)
+        mp.setattr("mmcsim.io.comtrade.resampled_chunks", _no_work)
+        mp.setattr("mmcsim.io.csv.resampled_chunks", _no_work)
+        rc = cli.main(argv)
     err = capsys.readouterr().err.strip()
     assert rc == 2, err
-    assert time.perf_counter() - t0 < 30
     assert "\n" not in err and "Traceback" not in err
     for n in needles:
         assert n in err, (n, err)

@@ -278,12 +278,16 @@ def _pids(folder: Path) -> list[int]:
         return [int(r["worker"].rsplit(":", 1)[1]) for r in csv.DictReader(fh)]
 
 
-def _barrier(folder: str, n: int, timeout: float) -> dict:
-    """A joblib task: register this process, wait (up to timeout) until n processes have."""
+def _barrier(folder: str, n: int, parent: int) -> dict:
+    """A joblib task: register this process, wait until n processes have registered.
+
+    The wait is on the files, not on the clock: a loaded machine may take long to start the
+    second worker, and that is no failure. A task that runs in the test's own process (a
+    backend that ignored n_jobs) returns at once, so the test fails instead of waiting forever.
+    """
     d = Path(folder)
     (d / str(os.getpid())).touch()
-    t0 = time.monotonic()
-    while len(list(d.iterdir())) < n and time.monotonic() - t0 < timeout:
+    while os.getpid() != parent and len(list(d.iterdir())) < n:
         time.sleep(0.01)
     return {"pid": os.getpid(), "seen": len(list(d.iterdir()))}
 
@@ -297,7 +301,7 @@ def test_joblib_backend_uses_two_worker_processes(tmp_path):
     pytest.importorskip("joblib")
     from mmcsim.sweep.runner import _joblib
 
-    tasks = [(str(tmp_path), 2, 60.0)] * 6
+    tasks = [(str(tmp_path), 2, os.getpid())] * 6
     res = list(_joblib(tasks, n_jobs=2, func=_barrier))
     assert len(res) == 6
     assert len({r["pid"] for r in res}) == 2 and os.getpid() not in {r["pid"] for r in res}
@@ -322,22 +326,25 @@ def test_joblib_two_workers_identical(reference, tmp_path):
 
 def test_dask_local_cluster_identical(reference, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
+    import dask
+
     text, _ = reference
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       host="127.0.0.1", dashboard_address=None)
-    try:
-        with distributed.Client(cluster) as client:
-            res = run_sweep(small_study(), tmp_path, client=client, progress=False)
-            assert res.backend == "dask" and res.n_run == 6
-            # the runs really went to both of the cluster's worker processes: the scheduler
-            # assigns the 6 tasks (submitted at once, no dependencies) to the least occupied
-            # worker with free slots, so both single-threaded workers get tasks
-            pids = set(_pids(tmp_path))
-            cluster_pids = set(client.run(os.getpid).values())
-            assert os.getpid() not in pids
-            assert pids == cluster_pids and len(pids) == 2
-    finally:
-        cluster.close()
+    # distributed gives up on a connection after 30 s by default; a loaded machine may take
+    # longer to start a worker process, which is no failure of the sweep
+    slow_ok = {"distributed.comm.timeouts.connect": "600s",
+               "distributed.comm.timeouts.tcp": "600s"}
+    with dask.config.set(slow_ok), distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        res = run_sweep(small_study(), tmp_path, client=client, progress=False)
+        assert res.backend == "dask" and res.n_run == 6
+        # the runs really went to both of the cluster's worker processes: the scheduler
+        # assigns the 6 tasks (submitted at once, no dependencies) to the least occupied
+        # worker with free slots, so both single-threaded workers get tasks
+        pids = set(_pids(tmp_path))
+        cluster_pids = set(client.run(os.getpid).values())
+        assert os.getpid() not in pids
+        assert pids == cluster_pids and len(pids) == 2
     assert res.path.read_text() == text
 
 
@@ -378,29 +385,47 @@ def test_interrupt_and_resume(reference, tmp_path):
 
 
 def test_kill_and_resume(reference, tmp_path):
-    """SIGKILL a sweep process after some runs; --resume completes the same table."""
+    """SIGKILL a sweep process after two runs; --resume completes the same table.
+
+    The sweep process holds still after its second row is on disk and says so with a file;
+    only then is it killed. Nothing waits on the clock: the process imports the same mmcsim
+    as this test run (so it loads the numba cache the reference sweep wrote), and however
+    long it takes on a loaded machine, it is killed at the same point of the sweep.
+    """
+    import mmcsim
+
     text, _ = reference
+    out, marker = tmp_path / "sweep", tmp_path / "two_rows_on_disk"
     script = textwrap.dedent(f"""
-        import time
+        import signal
+        from pathlib import Path
         from mmcsim.sweep import run_sweep, study_from_dict
-        run_sweep(study_from_dict({SMALL!r}), {str(tmp_path)!r}, backend="serial",
-                  progress=False, on_result=lambda row, n: time.sleep(0.5))
+
+        def hold_after_two(row, n):  # called after the row is flushed and fsynced
+            if n == 2:
+                Path({str(marker)!r}).touch()
+                while True:
+                    signal.pause()  # until SIGKILL
+
+        run_sweep(study_from_dict({SMALL!r}), {str(out)!r}, backend="serial",
+                  progress=False, on_result=hold_after_two)
     """)
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    package_root = str(Path(mmcsim.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [package_root, *filter(None, [os.environ.get("PYTHONPATH")])]))
     proc = subprocess.Popen([sys.executable, "-c", script], env=env)
-    table = tmp_path / "results.csv"
-    deadline = time.time() + 60
     try:
-        while time.time() < deadline:
-            if table.exists() and len(read_table(table)[1]) >= 2:
-                break
+        while not marker.exists():
+            assert proc.poll() is None, f"the sweep process ended early (rc {proc.returncode})"
             time.sleep(0.05)
-        proc.send_signal(signal.SIGKILL)
     finally:
-        proc.wait(timeout=30)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    table = out / "results.csv"
     n_before = len(read_table(table)[1])
-    assert 2 <= n_before < 6
-    res = run_sweep(small_study(), tmp_path, backend="serial", resume=True, progress=False)
+    assert n_before == 2
+    res = run_sweep(small_study(), out, backend="serial", resume=True, progress=False)
     assert res.n_skipped == n_before and res.n_run == 6 - n_before
     assert res.path.read_text() == text
 
