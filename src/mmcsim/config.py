@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mmcsim._text import shown, shown_names
+
 if TYPE_CHECKING:  # pragma: no cover - imported where used (keeps ``import mmcsim.cli`` light)
     from mmcsim.studies.scenario import Scenario
 
@@ -109,7 +111,7 @@ def _qualify(exc: ValueError, d: Mapping, base: Scenario) -> str:
             except ValueError:
                 if m:
                     return msg.replace(f"parameter '{key}'", f"parameter '{sec}.{key}'", 1)
-                return f"parameter '{sec}.{key}' = {over[key]!r} is not allowed: {msg}"
+                return f"parameter '{sec}.{key}' = {shown(over[key])} is not allowed: {msg}"
     return msg
 
 
@@ -144,7 +146,8 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
     allowed = (*FILE_KEYS, *SECTIONS, "output")
     unknown = sorted(str(k) for k in set(d) - set(allowed))
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown}: allowed at the top level are "
+        raise ValueError(f"{source}: unknown key(s) {shown_names(unknown)}: allowed at the top "
+                         "level are "
                          f"{list(allowed)}")
     base_name = d.pop("base", None)
     timing = d.pop("timing", None)
@@ -152,33 +155,34 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
     model = d.pop("model", None)
     output = d.pop("output", {})
     if not isinstance(output, Mapping):
-        raise ValueError(f"{source}: parameter 'output' = {output!r} is not allowed: must be a "
-                         "table ([output])")
+        raise ValueError(f"{source}: parameter 'output' = {shown(output)} is not allowed: must be "
+                         "a table ([output])")
     bad = sorted(str(k) for k in set(output) - set(OUTPUT_KEYS))
     if bad:
-        raise ValueError(f"{source}: unknown key(s) {bad} in section [output]: allowed are "
+        raise ValueError(f"{source}: unknown key(s) {shown_names(bad)} in section [output]: "
+                         "allowed are "
                          f"{list(OUTPUT_KEYS)}")
     if method is not None and not (_is_int(method) and method in (0, 1, 2, 3, 4, 5)):
-        raise ValueError(f"{source}: parameter 'method' = {method!r} is not allowed: must be "
+        raise ValueError(f"{source}: parameter 'method' = {shown(method)} is not allowed: must be "
                          "an integer 0, 1, 2, 3, 4 (the paper's) or 5 (joint allocation)")
     if model is not None and model not in MODELS:
-        raise ValueError(f"{source}: parameter 'model' = {model!r} is not allowed: must be one "
-                         f"of {list(MODELS)}")
+        raise ValueError(f"{source}: parameter 'model' = {shown(model)} is not allowed: must be "
+                         f"one of {list(MODELS)}")
     if timing is not None and (not isinstance(timing, str) or timing not in TIMINGS):
-        raise ValueError(f"{source}: parameter 'timing' = {timing!r} is not allowed: must be "
+        raise ValueError(f"{source}: parameter 'timing' = {shown(timing)} is not allowed: must be "
                          f"one of {list(TIMINGS)}")
     if base_name is not None and (not isinstance(base_name, str)
                                   or base_name not in PAPER_SCENARIOS):
-        raise ValueError(f"{source}: parameter 'base' = {base_name!r} is not allowed: must "
+        raise ValueError(f"{source}: parameter 'base' = {shown(base_name)} is not allowed: must "
                          f"be one of {list(PAPER_SCENARIOS)}")
     for key, sec, val in (("method", "control", method), ("model", "sim", model)):
         inner = (d.get(sec) or {}).get(key) if isinstance(d.get(sec), Mapping) else None
         if val is not None and inner is not None and inner != val:
-            raise ValueError(f"{source}: parameter '{key}' = {val!r} contradicts "
-                             f"'{sec}.{key}' = {inner!r}: give it once")
+            raise ValueError(f"{source}: parameter '{key}' = {shown(val)} contradicts "
+                             f"'{sec}.{key}' = {shown(inner)}: give it once")
     allow_large = output.get("allow_large", False)
     if not isinstance(allow_large, bool):
-        raise ValueError(f"{source}: parameter 'output.allow_large' = {allow_large!r} is not "
+        raise ValueError(f"{source}: parameter 'output.allow_large' = {shown(allow_large)} is not "
                          "allowed: must be a boolean: true or false")
     base = file_base(base_name, method, model, timing)
     sections = {k: dict(v) if isinstance(v, Mapping) else v for k, v in d.items()}
@@ -194,11 +198,16 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
         raise ValueError(f"{source}: {exc}") from None
     sig = output.get("signals")
     if sig is not None:
+        given = sig
         if isinstance(sig, str):
-            sig = [sig]
+            sig = [s for s in re.split(r"[\s,]+", sig) if s]
         if not (isinstance(sig, list) and all(isinstance(s, str) for s in sig)):
-            raise ValueError(f"{source}: parameter 'output.signals' = {sig!r} is not allowed: "
-                             "must be a list of signal names")
+            raise ValueError(f"{source}: parameter 'output.signals' = {shown(given)} is not "
+                             "allowed: must be a list of signal names")
+        if not sig:
+            raise ValueError(f"{source}: parameter 'output.signals' = {shown(given)} is not "
+                             "allowed: name at least one signal, e.g. [\"u_g\", \"i_s\"] (leave "
+                             "the key out to keep every signal)")
         sig = tuple(sig)
     return ScenarioFile(scenario=sc, signals=sig, source=source, raw=dict(d),
                         allow_large=allow_large)
@@ -239,6 +248,48 @@ def file_base(base: str | None = None, method: int | None = None, model: str | N
     return sc
 
 
+#: What the TOML reader cannot read, whatever the file says: values nested deeper than this
+#: many arrays or tables (Python's recursion limit in :mod:`tomllib`), in words for messages.
+TOML_NESTING_RULE = ("values nested at most a few hundred arrays or tables deep (mmcsim's own "
+                     "values are at most two deep)")
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """Parse TOML text with one-line errors naming where it came from: the one TOML reader.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    source : str
+        The file (or ``"<string>"``, ``"--set x"``) for the message.
+
+    Returns
+    -------
+    dict
+        The parsed document.
+
+    Raises
+    ------
+    ValueError
+        Not valid TOML; values nested deeper than the reader can follow (a
+        ``RecursionError`` inside :mod:`tomllib`); an integer with more digits than Python
+        converts (4300).
+    """
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: not allowed: a value is nested too deeply to be read; "
+                         f"allowed are {TOML_NESTING_RULE}") from None
+    except ValueError as exc:  # int(): "Exceeds the limit (4300 digits) ..."
+        digits = "integer string conversion" in str(exc)
+        raise ValueError(f"{source}: not allowed: " + (
+            "an integer has more than 4300 digits (the most Python reads); no setting needs "
+            "more than 19" if digits else f"not readable as TOML: {exc}")) from None
+
+
 def read_toml(path: str | os.PathLike, key: str = "file") -> dict:
     """Read a TOML file (scenario or study file) with one-line errors naming it.
 
@@ -257,23 +308,21 @@ def read_toml(path: str | os.PathLike, key: str = "file") -> dict:
     Raises
     ------
     FileNotFoundError
-        If it is not a file.
+        If it does not exist.
+    IsADirectoryError
+        If it is a folder.
     ValueError
-        If it is not UTF-8 text or not valid TOML.
+        If it is not a regular file (a FIFO, a device), not UTF-8 text or not valid TOML
+        (:func:`parse_toml`).
     """
-    from mmcsim.io.paths import user_path
+    from mmcsim.io.paths import input_file
 
-    p = user_path(path, key)
-    if not p.is_file():
-        raise FileNotFoundError(f"no {key} {str(p)!r}")
+    p = input_file(path, key)
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{p}: not a text file (UTF-8): {exc}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{p}: not valid TOML: {exc}") from None
+    return parse_toml(text, str(p))
 
 
 def loads_scenario(text: str, source: str = "<string>") -> ScenarioFile:
@@ -290,11 +339,7 @@ def loads_scenario(text: str, source: str = "<string>") -> ScenarioFile:
     -------
     ScenarioFile
     """
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{source}: not valid TOML: {exc}") from None
-    return scenario_from_config(d, source=source)
+    return scenario_from_config(parse_toml(text, source), source=source)
 
 
 def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
@@ -357,7 +402,7 @@ def _value(v: Any) -> str:
         return _value([v.real, v.imag])
     if hasattr(v, "item"):  # numpy scalars
         return _value(v.item())
-    raise TypeError(f"cannot write {type(v).__name__} value {v!r} as TOML")
+    raise TypeError(f"cannot write {type(v).__name__} value {shown(v)} as TOML")
 
 
 def dumps_toml(d: Mapping[str, Any], header: str | None = None,
@@ -427,7 +472,7 @@ def _resolved_dict(sc: Scenario, signals: tuple[str, ...] | None = None,
             if getattr(obj, f.name) is None:
                 if f.default is not None:  # an absent key would read back as the default
                     raise TypeError(f"cannot write '{sec}.{f.name}' = None as TOML: its "
-                                    f"default is {f.default!r}, not None")
+                                    f"default is {shown(f.default)}, not None")
                 sub[f.name] = None
         d[sec] = {f.name: sub[f.name] for f in dataclasses.fields(obj) if f.name in sub}
     if signals or allow_large:
@@ -524,12 +569,21 @@ def parse_value(text: str) -> Any:
     -------
     object
         A TOML value (bool, int, float, str, list, table) or the text itself.
+
+    Raises
+    ------
+    ValueError
+        For a value the TOML reader cannot take although it is TOML (nested too deeply, an
+        integer of more than 4300 digits; :func:`parse_toml`).
     """
     val = text.strip()
     try:
         doc = tomllib.loads(f"v = {val}")
     except tomllib.TOMLDecodeError:
         return val
+    except (RecursionError, ValueError):  # nested too deeply, an integer of > 4300 digits
+        parse_toml(f"v = {val}", "the value")  # raises the one-line message
+        raise
     if set(doc) != {"v"}:  # "1\nx = 2": more than one value
         return val
     return doc["v"]
@@ -556,29 +610,38 @@ def parse_set_overrides(items: list[str] | None, option: str = "--set") -> dict[
     Raises
     ------
     ValueError
-        For an item without ``=`` or with a key that is not ``name`` or ``section.name``.
+        For an item without ``=``, with a key that is not ``name`` or ``section.name``, or
+        with a key given before with another value.
     """
     out: dict[str, Any] = {}
     for it in items or []:
         if "=" not in it:
-            raise ValueError(f"parameter '{option}' = {it!r} is not allowed: write "
+            raise ValueError(f"parameter '{option}' = {shown(it)} is not allowed: write "
                              "section.key=value, e.g. control.I_sum_max=0.3")
         key, val = it.split("=", 1)
         key = key.strip()
         if not _SET_KEY.match(key):
-            raise ValueError(f"parameter '{option}' = {it!r} is not allowed: the key {key!r} "
-                             "must be section.key or key (letters, digits, _), e.g. "
+            raise ValueError(f"parameter '{option}' = {shown(it)} is not allowed: the key "
+                             f"{shown(key)} must be section.key or key (letters, digits, _), e.g. "
                              "control.protection=false")
-        v = parse_value(val)
+        try:
+            v = parse_value(val)
+        except ValueError as exc:
+            raise ValueError(f"parameter '{option} {key}' = {shown(val)} is not allowed: "
+                             f"{str(exc).split(': not allowed: ', 1)[-1]}") from None
         if "." in key:
             sec, name = key.split(".", 1)
             if not isinstance(out.setdefault(sec, {}), dict):
-                raise ValueError(f"parameter '{option}' = {it!r} is not allowed: {sec!r} was "
-                                 "also given as a value")
-            out[sec][name] = v
+                raise ValueError(f"parameter '{option}' = {shown(it)} is not allowed: "
+                                 f"{shown(sec)} was also given as a value")
+            table = out[sec]
         else:
             if isinstance(out.get(key), dict):
-                raise ValueError(f"parameter '{option}' = {it!r} is not allowed: {key!r} is "
-                                 "also given as a section")
-            out[key] = v
+                raise ValueError(f"parameter '{option}' = {shown(it)} is not allowed: "
+                                 f"{shown(key)} is also given as a section")
+            table, name = out, key
+        if name in table and table[name] != v:
+            raise ValueError(f"parameter '{option}' = {shown(it)} contradicts '{option} "
+                             f"{key}={shown(table[name])}' given before it: give it once")
+        table[name] = v
     return out

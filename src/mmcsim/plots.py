@@ -129,7 +129,7 @@ def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault", mark_trip: bo
         The fault patch.
     """
     ds = _ds(ds)
-    win = fault_window(ds)
+    win = _shown_window(ds)
     patch = None
     if win is not None:
         patch = ax.axvspan(win[0], win[1], color=FAULT_COLOR, alpha=0.28, lw=0, zorder=0,
@@ -225,6 +225,21 @@ def _run_window(ds: xr.Dataset):
     if d <= 0:
         return None
     return (max(t0, win[0] - max(0.1, d)), min(t1, ts + max(0.02, 0.25 * d)))
+
+
+def _shown_window(ds: xr.Dataset) -> tuple[float, float] | None:
+    """The fault window within the recorded time (None if it lies outside).
+
+    A fault cleared after the run, even at ``t_clear = 1e308`` s, is shaded up to the last
+    sample.
+    """
+    win = fault_window(ds)
+    t = ds["time"].values
+    if win is None or t.size == 0:
+        return win
+    t0, t1 = float(t[0]), float(t[-1])
+    lo, hi = max(win[0], t0), min(win[1], t1)
+    return (lo, hi) if hi > lo else None
 
 
 def _mask(t: np.ndarray, tlim) -> np.ndarray:
@@ -627,9 +642,9 @@ def plot_method_comparison(
     h = _finish(fig, ax, first, lines, textwrap.fill(title, 70), ylabel, tlim, ncol=1,
                 mark_trip=False)
     # the other runs' fault windows, if they differ from the first one's
-    seen = {fault_window(first)}
+    seen = {_shown_window(first)}
     for d in list(dss.values())[1:]:
-        w = fault_window(d)
+        w = _shown_window(d)
         if w is not None and w not in seen:
             seen.add(w)
             ax.axvspan(w[0], w[1], color=FAULT_COLOR, alpha=0.18, lw=0, zorder=0)

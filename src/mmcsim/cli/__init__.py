@@ -19,6 +19,7 @@ failure).
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 import warnings
@@ -112,6 +113,18 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
           file=sys.stderr)
 
 
+#: OS errors that mean a path the user gave is unusable (refused input, exit code 2).
+_REFUSED_PATHS = (errno.ENAMETOOLONG, errno.ELOOP)
+
+
+def _os_error(exc: OSError) -> str:
+    """``<Type>: <reason>: '<path>'``, the path shortened (a path can be thousands of bytes)."""
+    from mmcsim._text import shown_path
+
+    where = "".join(f": {shown_path(f)}" for f in (exc.filename, exc.filename2) if f)
+    return f"{type(exc).__name__}: {exc.strerror or exc}{where}"
+
+
 def run_command(func, args: argparse.Namespace) -> int:
     """Run a command's ``main`` and turn every failure into one line and an exit code.
 
@@ -134,6 +147,12 @@ def run_command(func, args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return fail("interrupted (no half-written output files are left behind)",
                     EXIT_INTERRUPTED)
+    except BrokenPipeError:  # the reader of stdout went away (mmcsim list | head): not an error
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_OK
     except (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
             PermissionError, FileExistsError) as exc:
         return fail(str(exc) or type(exc).__name__)
@@ -147,7 +166,8 @@ def run_command(func, args: argparse.Namespace) -> int:
         if isinstance(exc, SimulationError):
             return fail(f"the simulation stopped: {exc}", EXIT_FAILED)
         if isinstance(exc, OSError):
-            return fail(f"{type(exc).__name__}: {exc}", EXIT_FAILED)
+            return fail(_os_error(exc), EXIT_USAGE if exc.errno in _REFUSED_PATHS else
+                        EXIT_FAILED)
         if os.environ.get("MMCSIM_DEBUG"):
             raise
         return fail(f"internal error (a bug in mmcsim, please report it with the command "

@@ -6,7 +6,11 @@ import argparse
 import os
 import re
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+from mmcsim._text import one_line, shown, shown_path
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -53,7 +57,8 @@ def fail(msg: str, code: int = EXIT_USAGE) -> int:
     Parameters
     ----------
     msg : str
-        The message (only its first line is printed).
+        The message (only its first line is printed, at most
+        :data:`mmcsim._text.LINE_MAX_CHARS` characters).
     code : int
         The exit code to return.
 
@@ -61,7 +66,7 @@ def fail(msg: str, code: int = EXIT_USAGE) -> int:
     -------
     int
     """
-    first = str(msg).splitlines()[0] if str(msg) else "failed"
+    first = one_line(msg) or "failed"
     print(f"mmcsim: error: {first}", file=sys.stderr, flush=True)
     return code
 
@@ -114,7 +119,9 @@ def is_folder_arg(text: str) -> bool:
     -------
     bool
     """
-    return text.endswith(("/", os.sep)) or Path(text).is_dir()
+    from mmcsim.io.paths import user_path
+
+    return text.endswith(("/", os.sep)) or user_path(text, "--out").is_dir()
 
 
 def out_folder(out: str, what: str) -> Path:
@@ -140,10 +147,10 @@ def out_folder(out: str, what: str) -> Path:
 
     o = Path(out)
     if o.exists() and not o.is_dir():
-        raise ValueError(f"parameter '--out' = {out!r} is not allowed: {what}, so --out must "
+        raise ValueError(f"parameter '--out' = {shown(out)} is not allowed: {what}, so --out must "
                          "be a folder, and this is an existing file")
     if not o.exists() and o.suffix and not out.endswith(("/", os.sep)):
-        raise ValueError(f"parameter '--out' = {out!r} is not allowed: {what}, so --out must "
+        raise ValueError(f"parameter '--out' = {shown(out)} is not allowed: {what}, so --out must "
                          "be a folder (without a file extension)")
     return check_output_folder(o)
 
@@ -194,8 +201,40 @@ def refuse_existing(paths: list[Path], force: bool) -> None:
         return
     for p in paths:
         if p.exists():
-            raise ValueError(f"output file {str(p)!r} exists: pass --force to overwrite it, "
+            raise ValueError(f"output file {shown_path(p)} exists: pass --force to overwrite it, "
                              "or choose another --out")
+
+
+@contextmanager
+def about(path: str | os.PathLike) -> Iterator[None]:
+    """Make an error raised while one input file is processed name that file.
+
+    A figure or an export reads what the file holds; a problem it meets there (a signal
+    without its components, a dimension the figure needs) is a problem of that file, and
+    the one-line message says which file when several are given.
+
+    Parameters
+    ----------
+    path : path-like
+        The input file.
+
+    Yields
+    ------
+    None
+
+    Raises
+    ------
+    ValueError
+        ``<file>: <message>`` for a ``ValueError`` or ``KeyError`` raised inside (a message
+        that names the file already is passed on unchanged).
+    """
+    try:
+        yield
+    except (ValueError, KeyError) as exc:
+        msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        if str(path) in msg:
+            raise
+        raise ValueError(f"{path}: {msg}") from None
 
 
 def result_labels(paths: list[Path]) -> list[str]:

@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mmcsim._text import shown
 from mmcsim.cli._common import (
     EXIT_CODES_HELP,
     EXIT_OK,
     LIFT,
+    about,
     add_allow_large,
     is_folder_arg,
     out_file,
@@ -29,17 +31,17 @@ DESCRIPTION = (
     "or binary) or CSV, or (--metrics) their metric table as CSV. Signals: names such as u_g, "
     "i_s, i_arm, i_dc, E_ul_f, U0dc; one component with i_arm:ua. --out is a file (CSV) or a "
     "file stem (COMTRADE) for one result, a folder for several (an existing folder or a name "
-    "ending with '/' is always a folder). Files named by --out are not overwritten without "
-    "--force; exports above the size limits are refused with their estimate unless "
-    "--allow-large."
+    "ending with '/' is always a folder). Existing files (also the default ones next to the "
+    "result) are not overwritten without --force; exports above the size limits are refused "
+    "with their estimate unless --allow-large. COMTRADE writes <stem>.cfg, <stem>.dat and "
+    "<stem>.hdr."
 )
 EPILOG = (
     "examples:\n"
     "  mmcsim export out/ac_C-m4-averaged/result.nc --format comtrade --rev 1999 --binary "
     "--signals u_g,i_s,i_dc --rate 4000\n"
     "  mmcsim export out/ac_C-m4-averaged/result.nc --format csv --signals E_ul_f,U0dc --out "
-    "energies.csv\n"
-    "  mmcsim export out/*/result.nc --format csv --metrics --out table.csv\n\n"
+    "energies.csv\n  mmcsim export out/*/result.nc --format csv --metrics --out table.csv\n\n"
     + EXIT_CODES_HELP
 )
 
@@ -76,7 +78,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "result); a folder for several results, whose files are prefixed "
                         "with their result's folder name")
     p.add_argument("--force", action="store_true",
-                   help="overwrite existing files named by --out")
+                   help="overwrite existing output files (without it an existing file is "
+                        "refused, exit code 2)")
     add_allow_large(p)
     return p
 
@@ -106,7 +109,7 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.io.paths import check_output_folder, inside, name_component
 
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
-        raise ValueError(f"parameter '--rate' = {args.rate!r} is not allowed: must be a "
+        raise ValueError(f"parameter '--rate' = {shown(args.rate)} is not allowed: must be a "
                          "number > 0 Hz")
     if args.format == "comtrade" and args.metrics:
         raise ValueError("parameter '--metrics' is not allowed with --format comtrade: "
@@ -143,13 +146,15 @@ def main(args: argparse.Namespace) -> int:
         else:
             target = paths[0].parent / "metrics_table.csv"
             check_output_folder(target.parent, "the result's folder")
+            refuse_existing([target], args.force)
         rows = []
         for p, ds in zip(paths, datasets, strict=True):
             r = Result(ds)
             cfg = r.config
-            rows.append({"file": str(p), "scenario": cfg.get("name", ""),
-                         "method": cfg.get("control", {}).get("method", ""),
-                         "model": cfg.get("sim", {}).get("model", ""), **r.metrics()})
+            with about(p):
+                rows.append({"file": str(p), "scenario": cfg.get("name", ""),
+                             "method": cfg.get("control", {}).get("method", ""),
+                             "model": cfg.get("sim", {}).get("model", ""), **r.metrics()})
         print(write_metrics_csv(rows, target))
         return EXIT_OK
 
@@ -173,22 +178,22 @@ def main(args: argparse.Namespace) -> int:
                 t = p.parent / "signals.csv"
         targets.append(t)
     files = [f for t in targets for f in (_stem_files(t) if args.format == "comtrade" else [t])]
-    if explicit:
-        refuse_existing(files, args.force)
-    else:
+    if not explicit:
         for t in {t.parent for t in targets}:
             check_output_folder(t, "the result's folder")
+    refuse_existing(files, args.force)  # as mmcsim run: nothing is overwritten without --force
 
     from mmcsim.io.signals import select_channels, valid_length
     from mmcsim.studies.budget import check, estimate_export, export_samples
 
     data_format = "BINARY32" if args.binary32 else "BINARY" if args.binary else "ASCII"
     fmt = data_format if args.format == "comtrade" else "CSV"
-    for ds in datasets:  # every export's signals and size before the first one is written
-        chans = select_channels(ds, args.signals)
-        n = valid_length(ds, chans)
-        t = ds["time"].values
-        ns = export_samples(float(t[0]), float(t[max(n - 1, 0)]), n, args.rate)
+    for p, ds in zip(paths, datasets, strict=True):  # every export checked before writing
+        with about(p):
+            chans = select_channels(ds, args.signals)
+            n = valid_length(ds, chans)
+            t = ds["time"].values
+            ns = export_samples(float(t[0]), float(t[max(n - 1, 0)]), n, args.rate)
         check(estimate_export(ns, len(chans), fmt), None, args.allow_large, LIFT)
     kw = {"signals": args.signals, "rate": args.rate, "allow_large": args.allow_large,
           "lift": LIFT}
@@ -196,9 +201,9 @@ def main(args: argparse.Namespace) -> int:
         from mmcsim.io.comtrade import write_comtrade
 
         for ds, stem in zip(datasets, targets, strict=True):
-            cfg, dat = write_comtrade(ds, stem, rev=args.rev, data_format=data_format, **kw)
-            print(cfg)
-            print(dat)
+            write_comtrade(ds, stem, rev=args.rev, data_format=data_format, **kw)
+            for f in _stem_files(stem):  # .cfg, .dat and .hdr
+                print(f)
         return EXIT_OK
     from mmcsim.io.csv import write_signals_csv
 

@@ -7,9 +7,10 @@ import argparse
 from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK
 
 NAME = "list"
-HELP = "list built-in scenarios, methods, models and plot kinds"
+HELP = "list built-in scenarios, methods, models, plot kinds and recorded signals"
 DESCRIPTION = "List what mmcsim knows, one line each."
-EPILOG = "examples:\n  mmcsim list\n  mmcsim list scenarios\n\n" + EXIT_CODES_HELP
+EPILOG = ("examples:\n  mmcsim list\n  mmcsim list scenarios\n  mmcsim list signals\n\n"
+          + EXIT_CODES_HELP)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -26,7 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         The same parser.
     """
     p.add_argument("what", nargs="?", default="all",
-                   choices=("all", "scenarios", "methods", "models", "plots"))
+                   choices=("all", "scenarios", "methods", "models", "plots", "signals"),
+                   help="what to list (default all but the signals; 'signals': every signal "
+                        "a run records, for --signals and [output] signals)")
     return p
 
 
@@ -65,4 +68,12 @@ def main(args: argparse.Namespace) -> int:
 
         print("plot kinds (mmcsim plot --kind):")
         print("  " + ", ".join((*PLOT_KINDS, "compare")))
+    if what == "signals":
+        from mmcsim.sim.signals import SIGNALS
+
+        print("signals (--signals, [output] signals; dims after time, unit, description):")
+        w = max(len(n) for n in SIGNALS)
+        for name, v in sorted(SIGNALS.items()):
+            dims = ",".join(v.dims or ()) or "-"
+            print(f"  {name:<{w}}  {dims:<5}  {v.unit or '-':<4}  {v.description}")
     return EXIT_OK

@@ -10,9 +10,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from mmcsim._text import shown
 from mmcsim.cli._common import (
     EXIT_CODES_HELP,
     EXIT_OK,
+    about,
     is_folder_arg,
     out_file,
     out_folder,
@@ -28,8 +30,8 @@ DESCRIPTION = (
     "file as <kind>.<format>; kind 'compare' overlays several results (e.g. one per method) in "
     "compare_vertical.<format> and compare_horizontal.<format>. --out is a file (with its "
     "extension) for one figure or the compare pair, else a folder (a name without extension, "
-    "an existing folder, or a name ending with '/'). Files the user names with --out are not "
-    "overwritten without --force."
+    "an existing folder, or a name ending with '/'). Existing files (also the default ones "
+    "next to the result) are not overwritten without --force."
 )
 EPILOG = (
     "examples:\n  mmcsim plot out/ac_C-m4-averaged/result.nc\n"
@@ -63,7 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "folder>_<kind>.<format> for several results)")
     p.add_argument("--format", default="png", help="file format: png, pdf, svg (default png)")
     p.add_argument("--force", action="store_true",
-                   help="overwrite existing files named by --out")
+                   help="overwrite existing figure files (without it an existing file is "
+                        "refused, exit code 2)")
     return p
 
 
@@ -142,15 +145,15 @@ def main(args: argparse.Namespace) -> int:
     allowed = [*PLOT_KINDS, "compare"]
     kinds = [k.strip() for k in args.kind.split(",") if k.strip()]
     if not kinds:
-        raise ValueError(f"parameter '--kind' = {args.kind!r} is not allowed: name at least "
+        raise ValueError(f"parameter '--kind' = {shown(args.kind)} is not allowed: name at least "
                          f"one plot kind of {allowed}")
     for k in kinds:
         if k not in allowed:
-            raise ValueError(f"parameter '--kind' = {k!r} is not allowed: must be one of "
+            raise ValueError(f"parameter '--kind' = {shown(k)} is not allowed: must be one of "
                              f"{allowed}")
     fmt = args.format.lstrip(".").lower()
     if fmt not in FIGURE_FORMATS:
-        raise ValueError(f"parameter '--format' = {args.format!r} is not allowed: must be one "
+        raise ValueError(f"parameter '--format' = {shown(args.format)} is not allowed: must be one "
                          f"of {list(FIGURE_FORMATS)}")
     single = [k for k in kinds if k != "compare"]
     n_single = len(args.results) * len(single)
@@ -164,7 +167,7 @@ def main(args: argparse.Namespace) -> int:
                 out_folder(args.out, f"{len(args.results)} result(s) x kinds {kinds} make "
                                      "several figures")
             if Path(args.out).suffix.lstrip(".").lower() not in FIGURE_FORMATS:
-                raise ValueError(f"parameter '--out' = {args.out!r} is not allowed: a figure "
+                raise ValueError(f"parameter '--out' = {shown(args.out)} is not allowed: a figure "
                                  f"file ends with one of {['.' + f for f in FIGURE_FORMATS]}")
             file_target = out_file(args.out, args.force)
 
@@ -199,13 +202,12 @@ def main(args: argparse.Namespace) -> int:
     paths = [t for _, _, t in plan]
     dup = sorted({str(t) for t in paths if paths.count(t) > 1})
     if dup:
-        raise ValueError(f"several figures would be written to {dup[0]!r}: give the results "
+        raise ValueError(f"several figures would be written to {shown(dup[0])}: give the results "
                          "one at a time, or --out a folder")
-    if folder is not None or file_target is not None:
-        refuse_existing(paths, args.force)
-    else:
+    if folder is None and file_target is None:
         for t in {t.parent for t in paths}:
             check_output_folder(t, "the result's folder")
+    refuse_existing(paths, args.force)  # as mmcsim run: nothing is overwritten without --force
 
     import matplotlib
 
@@ -215,11 +217,13 @@ def main(args: argparse.Namespace) -> int:
     labelled, title = compare_labels(results) if "compare" in kinds else ({}, "")
     for what, i, target in plan:
         if i is None:
-            h = plot_method_comparison(labelled, quantity=what.split("_", 1)[1])
+            with about(", ".join(str(p) for p, _ in results)):
+                h = plot_method_comparison(labelled, quantity=what.split("_", 1)[1])
             h.fig.suptitle(title, x=0.01, ha="left", fontsize=9)
             fig = h.fig
         else:
-            fig = results[i][1].plot(what)
+            with about(results[i][0]):
+                fig = results[i][1].plot(what)
         save_figure(fig, target)
         print(target)
     return EXIT_OK

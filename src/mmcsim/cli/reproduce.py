@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from mmcsim._text import shown
 from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, add_allow_large
 
 NAME = "reproduce"
@@ -95,13 +96,13 @@ def main(args: argparse.Namespace) -> int:
     for x in str(args.methods).split(","):
         x = x.strip()
         if x not in ("0", "1", "2", "3", "4", "5"):
-            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: "
+            raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed: "
                              "give a comma-separated subset of 0, 1, 2, 3, 4, 5")
         methods.append(int(x))
     scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
     for x in scen or []:
         if x not in PAPER_SCENARIOS:
-            raise ValueError(f"parameter '--scenarios' contains {x!r}: allowed are "
+            raise ValueError(f"parameter '--scenarios' contains {shown(x)}: allowed are "
                              f"{', '.join(PAPER_SCENARIOS)}")
     check_run_options(args)
     overrides = parse_set_overrides(args.set)
@@ -142,7 +143,7 @@ def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides
     if args.seed < 0:
         raise ValueError(f"parameter '--seed' = {args.seed} is not allowed: must be >= 0")
     if str(args.methods).replace(" ", "") != "0,1,2,3,4,5":
-        raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed with "
+        raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed with "
                          "--robustness: the study judges the paper's claims on Methods 0-4")
     timing = "paper" if args.paper_timing else "short"
     model = args.model or "averaged"

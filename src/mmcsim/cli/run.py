@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mmcsim._text import shown, shown_path
 from mmcsim.cli._common import (
     EXIT_CODES_HELP,
     EXIT_FAILED,
@@ -51,8 +52,7 @@ DESCRIPTION = (
     "code 0)."
 )
 EPILOG = (
-    "examples:\n"
-    f"  mmcsim run                       # {DEFAULT_CASE}, Method 4, averaged model\n"
+    f"examples:\n  mmcsim run                       # {DEFAULT_CASE}, Method 4, averaged model\n"
     "  mmcsim run internal_D --method 2 --model submodule --out out/intD_m2\n"
     "  mmcsim run my_case.toml --quiet\n"
     "  mmcsim run ac_C --set sim.t_end=1.0 --set control.v_sm_max=1.3\n"
@@ -134,10 +134,12 @@ def resolve(args: argparse.Namespace) -> tuple[ScenarioFile, tuple[str, ...] | N
     else:
         p = Path(target)
         if p.suffix.lower() != ".toml" and not p.exists():
-            raise ValueError(f"scenario {target!r} is neither a built-in scenario (mmcsim list) "
-                             "nor a .toml file")
+            raise ValueError(f"scenario {shown(target)} is neither a built-in scenario (mmcsim "
+                             "list) nor a .toml file")
         d = read_toml(p, "scenario file")
         source = str(p)
+    sets = parse_set_overrides(args.set)
+    check_option_conflicts(args, sets)
     for key, sec in (("method", "control"), ("model", "sim")):
         val = getattr(args, key)
         if val is not None:
@@ -150,12 +152,12 @@ def resolve(args: argparse.Namespace) -> tuple[ScenarioFile, tuple[str, ...] | N
         if not isinstance(d.setdefault("sim", {}), dict):
             raise ValueError(f"{source}: parameter 'sim' is not a table")
         d["sim"]["rec_dt"] = args.rec_dt
-    for sec, vals in parse_set_overrides(args.set).items():
+    for sec, vals in sets.items():
         if not isinstance(vals, dict):
             d[sec] = vals
             continue
         if not isinstance(d.get(sec, {}), dict):
-            raise ValueError(f"parameter '--set {sec}...' is not allowed: {sec!r} is not a "
+            raise ValueError(f"parameter '--set {sec}...' is not allowed: {shown(sec)} is not a "
                              "section")
         d.setdefault(sec, {}).update(vals)
     sf = scenario_from_config(d, source=source)
@@ -166,11 +168,61 @@ def resolve(args: argparse.Namespace) -> tuple[ScenarioFile, tuple[str, ...] | N
 
         specs = parse_signal_specs(args.signals)
         if not specs:
-            raise ValueError(f"parameter '--signals' = {args.signals!r} is not allowed: name "
+            raise ValueError(f"parameter '--signals' = {shown(args.signals)} is not allowed: name "
                              "at least one signal, e.g. u_g,i_s")
         signals = tuple(s.split(":")[0].split("[")[0] for s in specs)
         origin = "parameter '--signals'"
     return sf, signals, origin
+
+
+#: The options of ``mmcsim run`` that set a scenario key, and the keys ``--set`` can give them
+#: under (a top-level key of a scenario file, or ``section.key``).
+OPTION_KEYS = {"method": ("method", "control.method"), "model": ("model", "sim.model"),
+               "timing": ("timing",), "rec_dt": ("sim.rec_dt",),
+               "signals": ("output.signals",)}
+
+
+def check_option_conflicts(args: argparse.Namespace, sets: dict) -> None:
+    """Refuse an option and a ``--set`` that give the same key different values.
+
+    Both are on the same command line, so neither can be meant to override the other (an
+    option or ``--set`` does override the scenario file). The same value given twice is
+    accepted.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``method``, ``model``, ``timing``, ``rec_dt``, ``signals``.
+    sets : dict
+        The parsed ``--set`` items (:func:`mmcsim.config.parse_set_overrides`).
+
+    Raises
+    ------
+    ValueError
+        ``parameter '--rec-dt' = 0.001 contradicts '--set sim.rec_dt=0.002': give it once``.
+    """
+    from mmcsim._text import shown
+
+    for opt, keys in OPTION_KEYS.items():
+        val = getattr(args, opt, None)
+        if val is None:
+            continue
+        for key in keys:
+            sec, _, name = key.rpartition(".")
+            table = sets.get(sec) if sec else sets
+            if not isinstance(table, dict) or name not in table:
+                continue
+            given = table[name]
+            same = given == val or str(given) == str(val)
+            if opt == "signals":
+                from mmcsim.io.signals import parse_signal_specs
+
+                same = parse_signal_specs(val) == parse_signal_specs(
+                    given if isinstance(given, (str, list)) else str(given))
+            if not same:
+                flag = "--" + opt.replace("_", "-")
+                raise ValueError(f"parameter '{flag}' = {shown(val)} contradicts '--set "
+                                 f"{key}={shown(given)}': give it once")
 
 
 def default_out(sc: Scenario) -> Path:
@@ -320,7 +372,7 @@ def main(args: argparse.Namespace) -> int:
     out = user_path(args.out, "--out") if args.out else default_out(sc)
     check_output_folder(out)
     if out.is_dir() and any(out.iterdir()) and not args.force:
-        raise ValueError(f"output folder {str(out)!r} exists and is not empty: pass --force "
+        raise ValueError(f"output folder {shown_path(out)} exists and is not empty: pass --force "
                          "to overwrite its files or --out to choose another folder")
     allow_large = args.allow_large or sf.allow_large
     est = check_scenario(sc, allow_large=allow_large,

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 import numbers
 
+from mmcsim._text import shown
+
 PHASES: tuple[str, ...] = ("a", "b", "c")
 
 
@@ -28,10 +30,10 @@ def real_number(name: str, value: object) -> float:
         The value as a float.
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+        raise ValueError(f"{name} must be a finite real number, got {shown(value)}")
     out = float(value)
     if not math.isfinite(out):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+        raise ValueError(f"{name} must be a finite real number, got {shown(value)}")
     return out
 
 
@@ -51,10 +53,10 @@ def complex_number(name: str, value: object) -> complex:
         The value as a Python complex.
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Complex):
-        raise ValueError(f"{name} must be a finite complex number, got {value!r}")
+        raise ValueError(f"{name} must be a finite complex number, got {shown(value)}")
     out = complex(value)
     if not (math.isfinite(out.real) and math.isfinite(out.imag)):
-        raise ValueError(f"{name} must be a finite complex number, got {value!r}")
+        raise ValueError(f"{name} must be a finite complex number, got {shown(value)}")
     return out
 
 
@@ -75,7 +77,7 @@ def phase(name: str, value: object) -> str:
     """
     if isinstance(value, str) and value.lower() in PHASES:
         return value.lower()
-    raise ValueError(f"{name} must be one of 'a', 'b', 'c', got {value!r}")
+    raise ValueError(f"{name} must be one of 'a', 'b', 'c', got {shown(value)}")
 
 
 def sag_type(name: str, value: object, allowed: str) -> str:
@@ -98,7 +100,7 @@ def sag_type(name: str, value: object, allowed: str) -> str:
     if isinstance(value, str) and len(value) == 1 and value.upper() in allowed:
         return value.upper()
     choices = ", ".join(repr(c) for c in allowed)
-    raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    raise ValueError(f"{name} must be one of {choices}, got {shown(value)}")
 
 
 def fault_times(t_start: object, t_clear: object) -> tuple[float, float]:
@@ -119,7 +121,8 @@ def fault_times(t_start: object, t_clear: object) -> tuple[float, float]:
     ts = real_number("t_start", t_start)
     tc = real_number("t_clear", t_clear)
     if ts < 0.0:
-        raise ValueError(f"t_start must be >= 0 s, got {t_start!r}")
+        raise ValueError(f"t_start must be >= 0 s, got {shown(t_start)}")
     if not tc > ts:
-        raise ValueError(f"t_clear must be greater than t_start = {ts!r} s, got {t_clear!r}")
+        raise ValueError(f"t_clear must be greater than t_start = {shown(ts)} s, got "
+                         f"{shown(t_clear)}")
     return ts, tc

@@ -26,6 +26,7 @@ import cmath
 import math
 from dataclasses import dataclass
 
+from mmcsim._text import shown
 from mmcsim.faults import _validate as _v
 from mmcsim.refcalc.sequences import abc_to_seq, seq_to_abc
 
@@ -168,9 +169,9 @@ def _check_v(V: object) -> float:
     try:
         val = _v.real_number("V", V)
     except ValueError:
-        raise ValueError(f"V must be a finite real number in [0, 1], got {V!r}") from None
+        raise ValueError(f"V must be a finite real number in [0, 1], got {shown(V)}") from None
     if not 0.0 <= val <= 1.0:
-        raise ValueError(f"V must be a finite real number in [0, 1], got {V!r}")
+        raise ValueError(f"V must be a finite real number in [0, 1], got {shown(V)}")
     return val
 
 
@@ -377,7 +378,8 @@ class InternalSingularSag(Sag):
         object.__setattr__(self, "phase", _v.phase("phase", self.phase))
         z = _v.complex_number("z_eq", self.z_eq)
         if z == 0:
-            raise ValueError(f"z_eq must be a finite nonzero complex impedance, got {self.z_eq!r}")
+            raise ValueError(f"z_eq must be a finite nonzero complex impedance, got "
+                             f"{shown(self.z_eq)}")
         object.__setattr__(self, "z_eq", z)
         object.__setattr__(
             self, "internal_factor", _v.complex_number("internal_factor", self.internal_factor)
@@ -516,7 +518,7 @@ def internal_singular(
     if internal_factor is not None and i_s_pos is not None:
         raise ValueError(
             "give either internal_factor or i_s_pos, not both: got "
-            f"internal_factor={internal_factor!r}, i_s_pos={i_s_pos!r}"
+            f"internal_factor={shown(internal_factor)}, i_s_pos={shown(i_s_pos)}"
         )
     if i_s_pos is not None:
         factor = z_eq * _v.complex_number("i_s_pos", i_s_pos)

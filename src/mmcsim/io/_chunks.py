@@ -12,6 +12,9 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from mmcsim._text import shown
+from mmcsim.io.dataset import check_time
+
 #: Samples per block of the streamed exports.
 CHUNK = 65536
 
@@ -33,7 +36,8 @@ def check_rate(rate: float | None) -> None:
         return
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (
             math.isfinite(rate) and rate > 0):
-        raise ValueError(f"parameter 'rate' = {rate!r} is not allowed: must be a number > 0 Hz")
+        raise ValueError(f"parameter 'rate' = {shown(rate)} is not allowed: must be a number > 0 "
+                         "Hz")
 
 
 def n_resampled(t: np.ndarray, rate: float | None) -> int:
@@ -49,7 +53,14 @@ def n_resampled(t: np.ndarray, rate: float | None) -> int:
     Returns
     -------
     int
+
+    Raises
+    ------
+    ValueError
+        A time axis that does not increase strictly (:func:`mmcsim.io.dataset.check_time`;
+        exports write a sample rate and time stamps from it) or a bad rate.
     """
+    check_time(t, "the result")
     if rate is None or t.size < 2:
         return int(t.size)
     check_rate(rate)

@@ -36,6 +36,7 @@ import numpy as np
 import xarray as xr
 
 from mmcsim import __version__
+from mmcsim._text import shown
 from mmcsim.io._atomic import atomic_path, write_text_atomic
 from mmcsim.io._chunks import n_resampled, resampled_chunks
 from mmcsim.io.dataset import CONFIG_ATTR, as_dataset, config_of
@@ -186,10 +187,11 @@ def write_comtrade(
     ds = as_dataset(ds)
     rev = int(rev)
     if rev not in REVISIONS:
-        raise ValueError(f"parameter 'rev' = {rev!r} is not allowed: must be one of {REVISIONS}")
+        raise ValueError(f"parameter 'rev' = {shown(rev)} is not allowed: must be one of "
+                         f"{REVISIONS}")
     data_format = str(data_format).upper()
     if data_format not in DATA_FORMATS:
-        raise ValueError(f"parameter 'data_format' = {data_format!r} is not allowed: must be "
+        raise ValueError(f"parameter 'data_format' = {shown(data_format)} is not allowed: must be "
                          f"one of {DATA_FORMATS}")
     if data_format == "BINARY32" and rev != 2013:
         raise ValueError("parameter 'data_format' = 'BINARY32' is not allowed with rev = 1999: "

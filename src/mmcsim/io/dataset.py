@@ -138,6 +138,82 @@ def config_of(ds: xr.Dataset) -> dict:
     return {}
 
 
+def check_time(t: np.ndarray, source: str) -> None:
+    """Refuse a time axis that does not run forwards: every sample finite, strictly increasing.
+
+    Exports and figures assume it (a COMTRADE sample rate, a resampling, a time axis): a
+    result whose time runs backwards or repeats is a damaged or foreign file, not a result.
+
+    Parameters
+    ----------
+    t : ndarray
+        The sample times, s.
+    source : str
+        The file (or ``"the result"``), for the message.
+
+    Raises
+    ------
+    ValueError
+        Naming the first sample that breaks the rule.
+    """
+    t = np.asarray(t)
+    if t.ndim != 1 or t.dtype.kind not in "fiu":
+        raise ValueError(f"{source}: its 'time' is not a list of numbers (shape {t.shape}, "
+                         f"type {t.dtype}): not an mmcsim result")
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise ValueError(f"{source}: time sample {int(bad[0])} is {t[bad[0]]}: every sample "
+                         "time must be a finite number (a damaged file)")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        i = int(back[0])
+        raise ValueError(f"{source}: time sample {i + 1} ({t[i + 1]:.9g} s) does not follow "
+                         f"sample {i} ({t[i]:.9g} s): the times must increase strictly (a "
+                         "damaged file)")
+
+
+def check_result(ds: xr.Dataset, source: str) -> None:
+    """Check the layout of a result read from a file, before anything uses it.
+
+    The dimensions ``phase`` and ``arm`` have their 3 and 6 labels (:data:`PHASE_NAMES`,
+    :data:`ARM_NAMES`), the time axis runs forwards (:func:`check_time`) and the
+    configuration attribute, if there is one, is a JSON object.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset as read.
+    source : str
+        The file, for the messages.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file and what is wrong.
+    """
+    for dim, labels in (("phase", PHASE_NAMES), ("arm", ARM_NAMES)):
+        if dim in ds.dims:
+            have = [str(x) for x in ds[dim].values] if dim in ds.coords else None
+            if ds.sizes[dim] != len(labels) or (have is not None and have != list(labels)):
+                raise ValueError(f"{source}: its dimension {dim!r} is {have or ds.sizes[dim]}, "
+                                 f"a result's is {list(labels)}: not an mmcsim result")
+    check_time(ds["time"].values, source)
+    for key in (CONFIG_ATTR, *_LEGACY_CONFIG_ATTRS):
+        src = ds.attrs.get(key)
+        if src is None or src == "":
+            continue
+        try:
+            cfg = json.loads(src)
+        except (TypeError, ValueError, RecursionError) as exc:
+            why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)[:80]
+            raise ValueError(f"{source}: its attribute {key!r} (the resolved configuration) "
+                             f"is not valid JSON ({why}): a damaged file") from None
+        if not isinstance(cfg, dict):
+            raise ValueError(f"{source}: its attribute {key!r} (the resolved configuration) "
+                             f"is a JSON {type(cfg).__name__}, not an object: a damaged "
+                             "file") from None
+
+
 def params_of(ds: xr.Dataset) -> MMCParams:
     """The plant parameters a result was computed with (the defaults if it carries none).
 

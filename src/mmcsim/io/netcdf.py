@@ -27,7 +27,7 @@ import xarray as xr
 
 from mmcsim import __version__
 from mmcsim.io._atomic import atomic_path
-from mmcsim.io.dataset import as_dataset
+from mmcsim.io.dataset import as_dataset, check_result
 
 ENGINE = "h5netcdf"
 _DEPENDENCIES = ("numpy", "scipy", "numba", "xarray", "h5netcdf", "h5py", "matplotlib")
@@ -144,17 +144,21 @@ def load_result(path: str | os.PathLike) -> xr.Dataset:
     ------
     FileNotFoundError
         If there is no such file.
+    IsADirectoryError
+        If it is a folder.
     ValueError
-        If the file is not a readable netCDF-4 file (truncated, another format) or holds no
-        time samples: one line naming the file.
+        If the path is not a regular file (:func:`mmcsim.io.paths.input_file`), the file is
+        not a readable netCDF-4 file (truncated, another format), holds no time samples or
+        is not laid out as a result (:func:`mmcsim.io.dataset.check_result`: time running
+        backwards, a damaged configuration attribute): one line naming the file.
     """
-    from mmcsim.io.paths import user_path
+    from mmcsim.io.paths import input_file
 
-    path = user_path(path, "result file")
-    if not path.is_file():
-        raise FileNotFoundError(f"no result file {str(path)!r}")
+    path = input_file(path, "result file")
     try:
-        ds = xr.load_dataset(path, engine=ENGINE)
+        # phony_dims: a plain HDF5 file (no netCDF dimensions) opens without a warning, and
+        # is refused below for what it lacks
+        ds = xr.load_dataset(path, engine=ENGINE, phony_dims="sort")
     except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ValueError(f"{path}: not a readable mmcsim result (netCDF-4) file, e.g. "
@@ -166,4 +170,5 @@ def load_result(path: str | os.PathLike) -> xr.Dataset:
     for dim in ("phase", "arm"):
         if dim in ds.coords and ds[dim].dtype == object:
             ds = ds.assign_coords({dim: ds[dim].values.astype(str)})
+    check_result(ds, str(path))
     return ds

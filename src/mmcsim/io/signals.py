@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from mmcsim._text import shown, shown_names
 from mmcsim.io._chunks import check_rate, n_resampled
 from mmcsim.io.dataset import as_dataset
 
@@ -149,19 +150,20 @@ def select_channels(ds: xr.Dataset, signals: str | Sequence[str] | None = None) 
     for spec in specs:
         m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:[:\[]([A-Za-z0-9_,]+)\]?)?", spec)
         if not m:
-            raise ValueError(f"signal {spec!r} is not a valid specification: use 'name', "
+            raise ValueError(f"signal {shown(spec)} is not a valid specification: use 'name', "
                              "'name:component' or 'name[component]'")
         name, comps = m.group(1), m.group(2)
         if name not in ds.data_vars:
             avail = sorted(v for v in ds.data_vars if "time" in ds[v].dims)
-            raise ValueError(f"signal {name!r} is not in the result: available are {avail}")
+            raise ValueError(f"signal {shown(name)} is not in the result: available are "
+                             f"{shown_names(avail)}")
         da = ds[name]
         if "time" not in da.dims or da.ndim > 2:
-            raise ValueError(f"signal {name!r} is not a time series of scalars or components")
+            raise ValueError(f"signal {shown(name)} is not a time series of scalars or components")
         unit, descr = signal_unit(ds, name), signal_description(ds, name)
         if da.ndim == 1:
             if comps:
-                raise ValueError(f"signal {name!r} has no components, got {comps!r}")
+                raise ValueError(f"signal {shown(name)} has no components, got {shown(comps)}")
             chans.append(Channel(name, name, "", unit, descr, np.asarray(da.values, float)))
             continue
         dim = next(d for d in da.dims if d != "time")
@@ -170,8 +172,8 @@ def select_channels(ds: xr.Dataset, signals: str | Sequence[str] | None = None) 
         want = labels if not comps else comps.split(",")
         for c in want:
             if c not in labels:
-                raise ValueError(f"component {c!r} of signal {name!r} is not allowed: must be "
-                                 f"one of {labels}")
+                raise ValueError(f"component {shown(c)} of signal {shown(name)} is not allowed: "
+                                 f"must be one of {labels}")
             vals = np.asarray(da.transpose("time", dim).values[:, labels.index(c)], float)
             chans.append(Channel(f"{name}_{c}", name, c, unit, descr, vals))
     return chans

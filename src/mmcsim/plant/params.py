@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from mmcsim._text import shown
+
 #: Arm order used throughout: upper a, b, c, then lower a, b, c.
 ARMS = ("ua", "ub", "uc", "la", "lb", "lc")
 PHASES = ("a", "b", "c")
@@ -35,7 +37,8 @@ TABLE_III = {
 
 def _check(cond: bool, name: str, value, allowed: str) -> None:
     if not cond:
-        raise ValueError(f"parameter {name!r} = {value!r} is not allowed: must be {allowed}")
+        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
+                         f"{allowed}")
 
 
 def _real(value) -> bool:
@@ -113,8 +116,9 @@ class MMCParams:
             _finite_pos(name, getattr(self, name), allow_zero=True)
         _check(self.C_tol < 0.3, "C_tol", self.C_tol, "in [0, 0.3)")
         _check(
-            isinstance(self.N, (int, np.integer)) and not isinstance(self.N, bool) and self.N >= 1,
-            "N", self.N, "an integer >= 1",
+            isinstance(self.N, (int, np.integer)) and not isinstance(self.N, bool)
+            and 1 <= self.N < 2**63,
+            "N", self.N, "an integer >= 1 (below 2**63, the engine's integers)",
         )
         _check(
             isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool)
@@ -144,6 +148,55 @@ class MMCParams:
         peak_phase = math.sqrt(2.0 / 3.0) * self.U_n
         _check(self.U_dc > 1.2 * peak_phase, "U_dc", self.U_dc,
                f"> 1.2 * peak phase voltage (> {1.2 * peak_phase:.0f} V) for a half-bridge MMC")
+        self._check_circuit()
+
+    def _check_circuit(self) -> None:
+        """The SI circuit elements the parameters give are finite numbers > 0 (>= 0 for R).
+
+        Each parameter may be valid alone and the circuit still out of a float's range (a
+        U_dc of 1e300 V squares to infinity): refused here, naming the parameter furthest
+        from its default and the others of the product.
+        """
+        def value(f) -> float:
+            try:
+                return float(f())
+            except (OverflowError, ZeroDivisionError):
+                return math.inf
+
+        base = ("U_n", "S_n")
+        elements = (
+            ("the angular frequency 2 pi f_n", ("f_n",), lambda: self.omega, False),
+            ("the impedance base U_n^2 / S_n", base, lambda: self.Z_base, False),
+            ("the current base S_n / (sqrt(3) U_n)", base, lambda: self.I_base, False),
+            ("the phase reactor inductance", ("z_s_pu", *base, "f_n"), lambda: self.L_s, False),
+            ("the phase reactor resistance", ("z_s_pu", *base), lambda: self.R_s, True),
+            ("the arm inductance", ("z_arm_pu", *base, "f_n"), lambda: self.L_arm, False),
+            ("the arm resistance R_arm + N R_on", ("z_arm_pu", *base, "N", "R_on"),
+             lambda: self.R_arm + self.N * self.R_on, True),
+            ("the arm capacitance C_SM / N", ("C_SM", "N"), lambda: self.C_arm, False),
+            ("the nominal arm energy 1/2 (C_SM/N) U_dc^2", ("C_SM", "N", "U_dc"),
+             lambda: self.E_arm_nom, False),
+            ("the nominal submodule voltage U_dc / N", ("U_dc", "N"),
+             lambda: self.U_dc / self.N, False),
+        )
+        for what, names, f, zero_ok in elements:
+            v = value(f)
+            if math.isfinite(v) and (v >= 0 if zero_ok else v > 0):
+                continue
+            first = max(names, key=self._distance_from_default)
+            others = ", ".join(f"{n} = {shown(getattr(self, n))}" for n in names if n != first)
+            raise ValueError(f"parameter {first!r} = {shown(getattr(self, first))} is not "
+                             f"allowed" + (f" with {others}" if others else "") + f": {what} "
+                             f"is {v:.3g}, not a finite number {'>=' if zero_ok else '>'} 0 "
+                             "(the product leaves a float's range)")
+
+    def _distance_from_default(self, name: str) -> float:
+        """How far a parameter is from its default, in decades (for the messages)."""
+        v, d = abs(complex(getattr(self, name))), abs(complex(
+            type(self).__dataclass_fields__[name].default))
+        if v == 0.0 or d == 0.0:
+            return 0.0 if v == d else 300.0 + math.log10(max(v, d))
+        return abs(math.log10(v / d))
 
     # --- per-unit bases -------------------------------------------------------------------
     @property

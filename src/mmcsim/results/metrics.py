@@ -37,6 +37,7 @@ import numpy as np
 import xarray as xr
 
 from mmcsim.io.dataset import as_dataset, params_of
+from mmcsim.results.needs import CUMULATED_TIMES, check_signals
 
 METRIC_COLUMNS = (
     "status", "tripped", "trip_time_s", "trip_cause", "peak_E_ul_rel", "peak_E_ab_rel",
@@ -74,6 +75,7 @@ def run_metrics(
         Keys :data:`METRIC_COLUMNS`.
     """
     ds = as_dataset(ds)
+    check_signals(ds.data_vars, "metrics", "the result")
     p = params_of(ds)
     En = p.E_arm_nom
     t = ds.time.values
@@ -103,7 +105,7 @@ def run_metrics(
         drift = math.nan
     # time at the bound / at the limit: cumulated by the controller at every sample (the last
     # record misses at most one recording interval); older results: counted on the records
-    if "U0_saturated_time" in ds and t.size:
+    if all(k in ds for k in CUMULATED_TIMES) and t.size:
         u0_sat_s = float(ds["U0_saturated_time"].values[-1])
         lim_s = float(ds["refcalc_limited_time"].values[-1])
     else:
@@ -125,11 +127,12 @@ def run_metrics(
     vmax = float(ds.attrs.get("v_sm_max_V", np.nan))
     vmin = float(ds.attrs.get("v_sm_min_V", np.nan))
     imax = float(ds.attrs.get("i_arm_max_A", np.nan))
-    if not np.isfinite(vmax):
+    # (a result that lacks both the attribute and the signal: the metric is not known, NaN)
+    if not np.isfinite(vmax) and "v_max" in ds:
         vmax = float(np.nanmax(ds["v_max"].values))
-    if not np.isfinite(vmin):
+    if not np.isfinite(vmin) and "v_min" in ds:
         vmin = float(np.nanmin(ds["v_min"].values))
-    if not np.isfinite(imax):
+    if not np.isfinite(imax) and "i_arm" in ds:
         imax = float(np.nanmax(np.abs(ds["i_arm"].values)))
     return {
         "status": status,

@@ -17,6 +17,14 @@ from collections.abc import Iterable
 #: Signals the metrics read (the filtered energies and the controller's cumulated times).
 METRIC_SIGNALS = ("E_ul_f", "E_ab_f", "E_ac_f", "U0_saturated_time", "refcalc_limited_time")
 
+#: The controller's cumulated times at the U_diff^0DC bound and at the current limit, and the
+#: signals the metrics count them on in results that lack them (older results).
+CUMULATED_TIMES = ("U0_saturated_time", "refcalc_limited_time")
+COUNTED_ON = ("U0dc", "U0dc_max", "refcalc_limited")
+#: What :func:`mmcsim.results.metrics.run_metrics` reads: the filtered energies, and the
+#: cumulated times or the signals they are counted on (a choice of two groups).
+METRIC_NEEDS = ("E_ul_f", "E_ab_f", "E_ac_f", (CUMULATED_TIMES, COUNTED_ON))
+
 _ENERGIES = (("E_ul_f", "E_ul"), ("E_ab_f", "E_ab"), ("E_ac_f", "E_ac"))
 #: Signals each figure needs; a tuple is a choice (the first one preferred).
 PLOT_SIGNALS: dict[str, tuple] = {
@@ -64,16 +72,17 @@ def missing_for(available: Iterable[str], kind: str) -> list[str]:
     Returns
     -------
     list of str
-        The missing names (for a choice, the preferred one).
+        The missing names (for a choice, those of the preferred alternative; an alternative
+        is one name or a group of names that are all needed).
     """
     have = set(available)
-    need = PLOT_SIGNALS.get(kind, ()) if kind != "metrics" else (
-        *_ENERGIES, ("U0_saturated_time", "U0dc"), ("refcalc_limited_time", "refcalc_limited"))
+    need = PLOT_SIGNALS.get(kind, ()) if kind != "metrics" else METRIC_NEEDS
     out = []
     for item in need:
         alts = item if isinstance(item, tuple) else (item,)
-        if not any(a in have for a in alts):
-            out.append(alts[0])
+        groups = [a if isinstance(a, tuple) else (a,) for a in alts]
+        if not any(all(g in have for g in group) for group in groups):
+            out += [g for g in groups[0] if g not in have]
     return out
 
 

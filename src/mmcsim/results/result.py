@@ -25,6 +25,7 @@ import numpy as np
 import xarray as xr
 
 from mmcsim import plots
+from mmcsim._text import shown
 from mmcsim.io.dataset import config_of, fault_window, params_of
 from mmcsim.io.netcdf import load_result, save_result
 from mmcsim.io.signals import select_channels, signal_description, signal_unit
@@ -122,7 +123,7 @@ class Result:
 
     def __getitem__(self, name: str) -> xr.DataArray:
         if name not in self._ds.data_vars:
-            raise KeyError(f"signal {name!r} is not in the result: available are "
+            raise KeyError(f"signal {shown(name)} is not in the result: available are "
                            f"{sorted(self.signals)}")
         return self._ds[name]
 

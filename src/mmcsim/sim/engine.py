@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from mmcsim import __version__
+from mmcsim._text import shown
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
 from mmcsim.plant.arms import MODELS
@@ -28,7 +29,15 @@ from mmcsim.sim.signals import RECORD_ROW
 
 def _check(cond: bool, name: str, value, allowed: str) -> None:
     if not cond:
-        raise ValueError(f"parameter {name!r} = {value!r} is not allowed: must be {allowed}")
+        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
+                         f"{allowed}")
+
+
+#: Most plant steps of any interval of a run (``t_end``, ``T_s``, ``rec_dt``, the balancing
+#: period, each divided by ``dt``): the engine's time ``n * dt`` is exact in a float below
+#: 2**53 steps. (The resource limits, :mod:`mmcsim.studies.budget`, refuse far shorter runs
+#: unless lifted.)
+MAX_STEPS = 2**53
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,15 @@ class SimConfig:
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
                    "a finite number > 0 (s)")
         _check(self.dt <= 200e-6, "dt", self.dt, "<= 200e-6 s")
+        for name in ("T_s", "t_end", "rec_dt", "balancing_period"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   and v > 0, name, v, "a finite number > 0 (s)")
+            _check(v / self.dt <= MAX_STEPS, name, v,
+                   f"at most {MAX_STEPS:.3g} steps of dt = {self.dt} s (the engine's time "
+                   "n * dt stays exact below 2**53 steps)")
         for name in ("T_s", "rec_dt"):
             r = getattr(self, name) / self.dt
             _check(abs(r - round(r)) < 1e-6 and round(r) >= 1, name, getattr(self, name),

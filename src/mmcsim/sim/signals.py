@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from mmcsim._text import shown_names
 from mmcsim.control.signals import CONTROL_OUTPUT, CONTROLLER_SIGNALS
 from mmcsim.plant.signals import PLANT_SIGNALS
 from mmcsim.records import Record, Var
@@ -99,4 +100,5 @@ def check_signal_names(names: Iterable[str], origin: str) -> None:
     known = recorded_signals()
     bad = sorted({n for n in names if n not in known})
     if bad:
-        raise ValueError(f"{origin} contains {bad}: not recorded; available are {list(known)}")
+        raise ValueError(f"{origin} contains {shown_names(bad)}: not recorded; available are "
+                         f"{shown_names(known)} (all of them: mmcsim list signals)")

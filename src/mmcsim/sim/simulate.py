@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any
 
+from mmcsim._text import shown
 from mmcsim.control.controller import ControlConfig
 from mmcsim.control.interface import paper_controller
 from mmcsim.faults.schedule import GridSchedule
@@ -64,8 +65,8 @@ def simulate(
     sim = sim or SimConfig(T_s=control.T_s)
     if abs(sim.T_s - control.T_s) > 1e-12:
         raise ValueError(
-            f"parameter 'T_s' = {sim.T_s!r} of SimConfig differs from ControlConfig.T_s = "
-            f"{control.T_s!r}: they must be equal"
+            f"parameter 'T_s' = {shown(sim.T_s)} of SimConfig differs from ControlConfig.T_s = "
+            f"{shown(control.T_s)}: they must be equal"
         )
     grid = grid or GridSchedule((), u_base_phase=params.U_base)
     ss = steady_state(params, op)

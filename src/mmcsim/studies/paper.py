@@ -13,6 +13,7 @@ fault still covers the paper's latest reported trips (1-1.5 s after inception).
 
 from __future__ import annotations
 
+from mmcsim._text import shown
 from mmcsim.control.controller import METHODS, ControlConfig
 from mmcsim.plant.params import TABLE_III, MMCParams
 from mmcsim.sim.engine import SimConfig
@@ -82,16 +83,16 @@ def paper_scenario(
     Scenario
     """
     if not isinstance(name, str) or name not in _DESCR:
-        raise ValueError(f"parameter 'scenario' = {name!r} is not allowed: must be one of "
+        raise ValueError(f"parameter 'scenario' = {shown(name)} is not allowed: must be one of "
                          f"{list(_DESCR)}")
     if not isinstance(timing, str) or timing not in TIMINGS:
-        raise ValueError(f"parameter 'timing' = {timing!r} is not allowed: must be one of "
+        raise ValueError(f"parameter 'timing' = {shown(timing)} is not allowed: must be one of "
                          f"{list(TIMINGS)}")
     if isinstance(method, bool) or not isinstance(method, int) or method not in METHODS:
-        raise ValueError(f"parameter 'method' = {method!r} is not allowed: must be an integer "
+        raise ValueError(f"parameter 'method' = {shown(method)} is not allowed: must be an integer "
                          "0, 1, 2, 3, 4 (the paper's) or 5 (joint allocation)")
     if isinstance(rec_dt, bool) or not isinstance(rec_dt, (int, float)):
-        raise ValueError(f"parameter 'rec_dt' = {rec_dt!r} is not allowed: must be a number "
+        raise ValueError(f"parameter 'rec_dt' = {shown(rec_dt)} is not allowed: must be a number "
                          "(s)")
     t_start, t_clear, t_end = TIMINGS[timing]
     params = MMCParams()

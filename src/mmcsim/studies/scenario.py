@@ -14,6 +14,7 @@ import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from mmcsim._text import shown, shown_names
 from mmcsim.control.controller import ControlConfig
 from mmcsim.faults import (
     PAPER_T_CLEAR,
@@ -88,16 +89,16 @@ class FaultSpec:
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
-            raise ValueError(f"parameter 'fault.kind' = {self.kind!r} is not allowed: must be "
+            raise ValueError(f"parameter 'fault.kind' = {shown(self.kind)} is not allowed: must be "
                              f"one of {FAULT_KINDS}")
         for name in ("t_start", "t_clear"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"parameter 'fault.{name}' = {v!r} is not allowed: must be a "
+                raise ValueError(f"parameter 'fault.{name}' = {shown(v)} is not allowed: must be a "
                                  "finite time > 0 s")
         if self.kind != "none" and not self.t_clear > self.t_start:
-            raise ValueError(f"parameter 'fault.t_clear' = {self.t_clear!r} is not allowed: "
-                             f"must be after fault.t_start = {self.t_start!r}")
+            raise ValueError(f"parameter 'fault.t_clear' = {shown(self.t_clear)} is not allowed: "
+                             f"must be after fault.t_start = {shown(self.t_start)}")
         for name, limit in (("u_pos", PHASOR_MAX_PU), ("u_neg", PHASOR_MAX_PU),
                             ("u_zero", PHASOR_MAX_PU), ("i_s_pos", CURRENT_MAX_PU),
                             ("internal_factor", PHASOR_MAX_PU)):
@@ -108,7 +109,7 @@ class FaultSpec:
             if z is None or not (math.isfinite(z.real) and math.isfinite(z.imag)) or \
                     abs(z) > limit:
                 raise ValueError(f"parameter 'fault.{name}' = {_show(v)} is not allowed: must "
-                                 f"be a finite complex number [re, im] with magnitude <= "
+                                 "be a finite complex number [re, im] with magnitude <= "
                                  f"{limit} pu")
         self.sag()  # validates type, V, phase through the fault library
 
@@ -157,25 +158,29 @@ class Scenario:
         d = self.description
         if not isinstance(d, str) or len(d) > DESCRIPTION_MAX_CHARS or any(
                 ord(c) < 32 or ord(c) == 127 for c in d):
-            shown = d if not isinstance(d, str) or len(d) <= 60 else d[:57] + "..."
-            raise ValueError(f"parameter 'description' = {shown!r} is not allowed: must be one "
-                             f"line of text (no control characters) of at most "
+            raise ValueError(f"parameter 'description' = {shown(d, 60)} is not allowed: must be "
+                             "one line of text (no control characters) of at most "
                              f"{DESCRIPTION_MAX_CHARS} characters")
         if not self.sim.rec_dt <= self.sim.t_end:
-            raise ValueError(f"parameter 'sim.rec_dt' = {self.sim.rec_dt!r} is not allowed: "
-                             f"must be <= sim.t_end = {self.sim.t_end!r} s (a run records at "
+            raise ValueError(f"parameter 'sim.rec_dt' = {shown(self.sim.rec_dt)} is not allowed: "
+                             f"must be <= sim.t_end = {shown(self.sim.t_end)} s (a run records at "
                              "least two samples)")
         ia = self.sim.i_abort
         if ia is not None and not (_is_real(ia) and math.isfinite(ia) and ia > 0):
-            raise ValueError(f"parameter 'sim.i_abort' = {ia!r} is not allowed: must be a "
-                             "finite arm current > 0 A (leave it out for the default, 20 pu "
-                             "peak)")
+            raise ValueError(f"parameter 'sim.i_abort' = {shown(ia)} is not allowed: must be a "
+                             "finite arm current > 0 A (leave it out for the default, 20 pu peak)")
+        nyquist = 0.5 / self.control.T_s
+        if not 2.0 * self.params.f_n < nyquist:
+            raise ValueError(f"parameter 'params.f_n' = {shown(self.params.f_n)} is not allowed "
+                             f"with control.T_s = {shown(self.control.T_s)} s: the controller's "
+                             "resonant regulators and notch filters at f_n and 2 f_n need 2 f_n "
+                             f"below the Nyquist frequency 1/(2 T_s) = {nyquist:.6g} Hz")
         if abs(self.sim.T_s - self.control.T_s) > 1e-12:
-            raise ValueError(f"parameter 'sim.T_s' = {self.sim.T_s!r} is not allowed: must "
-                             f"equal control.T_s = {self.control.T_s!r}")
+            raise ValueError(f"parameter 'sim.T_s' = {shown(self.sim.T_s)} is not allowed: must "
+                             f"equal control.T_s = {shown(self.control.T_s)}")
         if self.fault.kind != "none" and self.fault.t_start >= self.sim.t_end:
-            raise ValueError(f"parameter 'fault.t_start' = {self.fault.t_start!r} is not "
-                             f"allowed: must be before sim.t_end = {self.sim.t_end!r}")
+            raise ValueError(f"parameter 'fault.t_start' = {shown(self.fault.t_start)} is not "
+                             f"allowed: must be before sim.t_end = {shown(self.sim.t_end)}")
 
     def grid(self) -> GridSchedule:
         """The grid-voltage schedule of the scenario."""
@@ -307,21 +312,52 @@ def _as_complex(v: Any) -> complex | None:
 
 
 def _show(v: Any) -> str:
-    if _is_bool(v):
-        return "true" if v else "false"
-    r = repr(v)
-    return r if len(r) <= 80 else r[:77] + "..."
+    return shown(v)
 
 
 #: What each field type accepts, for the messages of :func:`field_value`.
 TYPE_RULES = {
-    "bool": "a boolean: true or false (a TOML boolean; not a string or a number)",
-    "int": "an integer (not a boolean or a decimal number)",
-    "float": "a number (not a boolean or a string)",
-    "complex": "a complex number written [re, im] (or a real number); not a string",
+    "bool": "a boolean: true or false (a TOML boolean)",
+    "int": "an integer",
+    "float": "a number",
+    "complex": "a complex number written [re, im] (or a real number)",
     "str": "a string",
     "tuple": "a list of numbers",
 }
+
+
+def kind_of(value: Any) -> str:
+    """What a value is, in the words of the messages (``"a list of 3 values"``).
+
+    Parameters
+    ----------
+    value : object
+        A value as parsed from TOML (or given in Python).
+
+    Returns
+    -------
+    str
+    """
+    if _is_bool(value):
+        return "a boolean"
+    if _is_int(value):
+        return "an integer"
+    if _is_real(value):
+        return "a decimal number"
+    if isinstance(value, numbers.Complex):
+        return "a complex number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, tuple)):
+        n = len(value)
+        return f"a list of {n} value{'s' if n != 1 else ''}" + (
+            "" if all(_is_real(x) for x in value) else
+            " (not all of them numbers)" if n else "")
+    if isinstance(value, dict):
+        return "a table"
+    if type(value).__module__ == "datetime":
+        return "a date or time"
+    return f"a {type(value).__name__}"
 
 
 def field_value(section: str, name: str, value: Any) -> Any:
@@ -359,12 +395,12 @@ def field_value(section: str, name: str, value: Any) -> Any:
     base = ftype.removesuffix("|None")
     key = f"{section}.{name}"
 
-    def bad(extra: str = "") -> ValueError:
+    def bad() -> ValueError:
         rule = TYPE_RULES.get(base, base)
         if optional:
             rule += " (leave the key out for none)"
-        return ValueError(f"parameter {key!r} = {_show(value)} is not allowed: must be "
-                          f"{rule}{extra}")
+        return ValueError(f"parameter {shown(key)} = {_show(value)} is not allowed: must be "
+                          f"{rule}; got {kind_of(value)}")
 
     if value is None:
         if optional:
@@ -469,13 +505,13 @@ def scenario_from_dict(d: dict, base: Scenario | None = None) -> Scenario:
     allowed_top = {"name", "description", *_SECTIONS}
     unknown = sorted(set(d) - allowed_top)
     if unknown:
-        raise ValueError(f"unknown key(s) {unknown} in scenario: allowed are "
+        raise ValueError(f"unknown key(s) {shown_names(unknown)} in scenario: allowed are "
                          f"{sorted(allowed_top)}")
     kw: dict[str, Any] = {}
     for key in ("name", "description"):
         if key in d:
             if not isinstance(d[key], str):
-                raise ValueError(f"parameter {key!r} = {_show(d[key])} is not allowed: must "
+                raise ValueError(f"parameter {shown(key)} = {_show(d[key])} is not allowed: must "
                                  "be a string")
             kw[key] = d[key]
     for sec, cls in _SECTIONS.items():
@@ -483,18 +519,18 @@ def scenario_from_dict(d: dict, base: Scenario | None = None) -> Scenario:
             continue
         over = d[sec]
         if not isinstance(over, dict):
-            raise ValueError(f"section {sec!r} must be a table of keys, got {over!r}")
+            raise ValueError(f"section {shown(sec)} must be a table of keys, got {shown(over)}")
         names = {f.name for f in fields(cls)}
         bad = sorted(set(over) - names)
         if bad:
-            raise ValueError(f"unknown key(s) {bad} in section [{sec}]: allowed are "
+            raise ValueError(f"unknown key(s) {shown_names(bad)} in section [{sec}]: allowed are "
                              f"{sorted(names)}")
         vals = {k: field_value(sec, k, v) for k, v in over.items()}
         kw[sec] = replace(getattr(base, sec), **vals)  # the values' own checks first
         if sec == "fault" and "kind" in vals and vals["kind"] != base.fault.kind:
             need = [k for k in FAULT_KIND_KEYS.get(vals["kind"], ()) if k not in vals]
             if need:
-                raise ValueError(f"parameter 'fault.kind' = {vals['kind']!r} needs "
+                raise ValueError(f"parameter 'fault.kind' = {shown(vals['kind'])} needs "
                                  f"{', '.join('fault.' + k for k in need)} as well: give "
                                  "them in the same [fault] table (no default sag is assumed)")
     # keep the engine's T_s equal to the controller's unless both are given

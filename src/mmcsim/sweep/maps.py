@@ -32,8 +32,8 @@ import numpy as np
 
 from mmcsim.faults import BollenSag, internal_singular
 from mmcsim.refcalc.conditioning import controller_current, rcond_of
+from mmcsim.sweep.runner import OUTCOMES
 
-OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
 _OUT_COLORS = {"survives": "#4daf4a", "drifts": "#ffbf00", "blow-up": "#984ea3",
                "error": "#bdbdbd"}
 RCOND_FLOOR = 1e-8
@@ -153,13 +153,6 @@ def _legend_handles():
                  label="internal singular sag (eq. int_sing)"),
           Line2D([], [], color="red", lw=1.2, label="outline of tripped runs (conditioning)")]
     return h
-
-
-def _study_info(out_dir: Path) -> dict:
-    p = out_dir / "study.json"
-    if not p.exists():
-        raise FileNotFoundError(f"{p} not found: is {out_dir} the output folder of a sweep?")
-    return json.loads(p.read_text())
 
 
 def _base_value(base: dict, key: str) -> Any:
@@ -463,16 +456,25 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
     -------
     list of Path
         The figures, then ``map_summary.csv`` (outcome counts per method and slice).
+
+    Raises
+    ------
+    ValueError
+        A damaged folder (:func:`mmcsim.sweep.runner.check_sweep_folder`: every row of the
+        table is checked against the study's grid) or a table without a finished run.
     """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from mmcsim.sweep.runner import format_value, load_results
+    from mmcsim.sweep.runner import check_sweep_folder, format_value, load_results
 
     out_dir = Path(out_dir)
     fig_dir = Path(fig_dir) if fig_dir is not None else out_dir
-    info = _study_info(out_dir)
-    df = load_results(out_dir)
+    info, table = check_sweep_folder(out_dir)
+    df = load_results(table)
+    if df.empty:
+        raise ValueError(f"{table}: no finished run yet (the table has only its header): "
+                         "nothing to map; run or resume the sweep first")
     axes = list(info["axes"])
     kind = map_kind(axes)
     map_axes = {"sequence": ["neg_ratio", "neg_angle_deg"],

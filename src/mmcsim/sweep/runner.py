@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mmcsim._text import shown
 from mmcsim.io._atomic import write_bytes_atomic, write_text_atomic
 from mmcsim.sweep.study import GridPoint, Study
 
@@ -260,19 +261,27 @@ def _csv_line(cells: list[str]) -> str:
     return buf.getvalue()
 
 
-def read_table(path: str | Path) -> tuple[list[str], list[dict[str, str]]]:
+def read_table(path: str | Path, strict: bool = False) -> tuple[list[str], list[dict[str, str]]]:
     """Read a sweep table as text cells, dropping a torn last line (interrupted write).
 
     Parameters
     ----------
     path : str or Path
         ``results.csv``.
+    strict : bool
+        Refuse a complete line (one that ends with a newline) whose number of cells is not
+        the header's, instead of dropping it (a resume drops it and runs the point again).
 
     Returns
     -------
     header : list of str
     rows : list of dict
         Complete rows only.
+
+    Raises
+    ------
+    ValueError
+        Repeated column names; with ``strict``, a line of the wrong length.
     """
     text = Path(path).read_text(encoding="utf-8")
     if not text:
@@ -284,6 +293,11 @@ def read_table(path: str | Path) -> tuple[list[str], list[dict[str, str]]]:
     header = rows[0]
     if len(set(header)) != len(header):
         raise ValueError(f"{path}: repeated column names in the header {header[:8]}")
+    if strict:
+        for n, r in enumerate(rows[1:], start=2):
+            if len(r) != len(header):
+                raise ValueError(f"{path}: line {n} has {len(r)} cells, the header "
+                                 f"{len(header)} (a damaged table: rerun with --resume)")
     out = [dict(zip(header, r, strict=True)) for r in rows[1:] if len(r) == len(header)]
     return header, out
 
@@ -329,6 +343,69 @@ def _parse_column(s):
 
 #: Columns every sweep table has (``mmcsim.sweep.study.ID_COLUMNS`` and the outcome ones).
 REQUIRED_COLUMNS = ("index", "run_id", "outcome", "trip_delay_s", "error")
+#: The outcomes of :func:`outcome_of`, the only values of the ``outcome`` column.
+OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
+
+
+def _grid_cells(axes: dict, index: int) -> dict[str, str] | None:
+    """The axis cells of grid point ``index`` (axis order, first axis slowest), or None."""
+    sizes = [len(v) for v in axes.values()]
+    if index >= math.prod(sizes):
+        return None
+    out = {}
+    for (key, vals), n in zip(reversed(list(axes.items())), reversed(sizes), strict=True):
+        index, k = divmod(index, n)
+        out[key] = format_value(vals[k])
+    return out
+
+
+def _check_rows(table: Path, header: list[str], rows: list[dict[str, str]],
+                axes: dict) -> None:
+    """Every row of a sweep table belongs to the study's grid, once, with readable cells."""
+    from mmcsim._text import shown
+
+    seen: set[int] = set()
+    text_cols = set(TEXT_COLUMNS) | set(axes)
+    for n, r in enumerate(rows, start=2):  # line numbers of the file (the header is line 1)
+        where = f"{table}: line {n}"
+        if not r["index"].isdigit():
+            raise ValueError(f"{where}: index = {shown(r['index'])} is not allowed: the index "
+                             "must be a non-negative integer (a damaged table: rerun with "
+                             "--resume)")
+        i = int(r["index"])
+        if i in seen:
+            raise ValueError(f"{where}: index {i} appears twice: every grid point has one "
+                             "row (a damaged or concatenated table: rerun with --resume)")
+        seen.add(i)
+        cells = _grid_cells(axes, i)
+        if cells is None:
+            raise ValueError(f"{where}: index {i} is outside the study's grid of "
+                             f"{math.prod(len(v) for v in axes.values())} points (study.json "
+                             "belongs to another sweep)")
+        empty = [a for a in axes if r[a] == ""]
+        if empty:
+            raise ValueError(f"{where} (index {i}) has no value for the axis/axes {empty} (a "
+                             "damaged table: rerun the sweep with --resume)")
+        for a, want in cells.items():
+            if normalise_cell(r[a]) != want:
+                raise ValueError(f"{where} (index {i}): {a} = {shown(r[a])} is not allowed: "
+                                 f"grid point {i} has {a} = {shown(want)} (a damaged table, "
+                                 "or study.json of another sweep)")
+        if r["outcome"] not in OUTCOMES:
+            raise ValueError(f"{where} (index {i}): outcome = {shown(r['outcome'])} is not "
+                             f"allowed: must be one of {list(OUTCOMES)}")
+        for c in header:
+            if c in text_cols:
+                continue
+            cell = normalise_cell(r[c])
+            if cell in ("", "true", "false"):
+                continue
+            try:
+                float(cell)
+            except ValueError:
+                raise ValueError(f"{where} (index {i}): {c} = {shown(r[c])} is not allowed: "
+                                 "must be a number, true, false or empty (a damaged "
+                                 "table)") from None
 
 
 def check_sweep_folder(out_dir: str | Path) -> tuple[dict, Path]:
@@ -347,46 +424,46 @@ def check_sweep_folder(out_dir: str | Path) -> tuple[dict, Path]:
     Raises
     ------
     FileNotFoundError
-        Without ``study.json`` or ``results.csv``.
+        Without the folder, ``study.json`` or ``results.csv``.
+    NotADirectoryError
+        If the folder is a file.
     ValueError
-        One line naming the file and what is wrong: not JSON, a table without its columns, a
-        row whose index is not an integer or whose axis cells are empty.
+        One line naming the file (and the line of the table) and what is wrong: not JSON, a
+        table without its columns; a row whose index is not an integer, lies outside the
+        study's grid or appears twice; an axis cell that is empty or not the grid point's
+        value; an outcome other than :data:`OUTCOMES`; a cell that is not a number, a
+        boolean or empty where the column holds numbers.
     """
-    from mmcsim.io.paths import user_path
+    from mmcsim.io.paths import input_file, input_folder
 
-    out = user_path(out_dir, "folder")
-    if not out.is_dir():
-        raise FileNotFoundError(f"no sweep folder {str(out)!r}")
+    out = input_folder(out_dir, "sweep folder")
     sj = out / "study.json"
-    if not sj.is_file():
+    if not os.path.lexists(sj):
         raise FileNotFoundError(f"{sj} not found: is {out} the output folder of a sweep?")
+    sj = input_file(sj, "study file")
     try:
         info = json.loads(sj.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{sj}: not valid JSON: {exc}") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)[:120]
+        raise ValueError(f"{sj}: not valid JSON: {why}") from None
     if not (isinstance(info, dict) and isinstance(info.get("axes"), dict) and info["axes"]
+            and all(isinstance(v, list) and v for v in info["axes"].values())
             and isinstance(info.get("base"), dict)):
-        raise ValueError(f"{sj}: not a study description of mmcsim sweep (needs 'axes' and "
-                         "'base')")
+        raise ValueError(f"{sj}: not a study description of mmcsim sweep (needs 'axes', each "
+                         "a non-empty list of values, and 'base')")
     table = out / TABLE_NAME
-    if not table.is_file():
+    if not os.path.lexists(table):
         raise FileNotFoundError(f"{table} not found: the sweep has not written any run yet")
+    table = input_file(table, "sweep table")
     try:
-        header, rows = read_table(table)
-    except (ValueError, UnicodeDecodeError, csv.Error) as exc:
+        header, rows = read_table(table, strict=True)
+    except (UnicodeDecodeError, csv.Error) as exc:
         raise ValueError(f"{table}: not a sweep table (CSV): {exc}") from None
     need = [c for c in (*REQUIRED_COLUMNS, *info["axes"]) if c not in header]
     if need:
         raise ValueError(f"{table}: not the table of this sweep: it lacks the column(s) {need} "
                          f"(its header is {header[:8]}{'...' if len(header) > 8 else ''})")
-    for r in rows:
-        if not r["index"].isdigit():
-            raise ValueError(f"{table}: row with index = {r['index']!r}: the index must be a "
-                             "non-negative integer (a damaged table: rerun with --resume)")
-        empty = [a for a in info["axes"] if r[a] == ""]
-        if empty:
-            raise ValueError(f"{table}: row {r['index']} has no value for the axis/axes "
-                             f"{empty} (a damaged table: rerun the sweep with --resume)")
+    _check_rows(table, header, rows, info["axes"])
     return info, table
 
 
@@ -515,7 +592,7 @@ def run_sweep(
     if client is not None or scheduler is not None:
         backend = "dask"
     if backend not in BACKENDS:
-        raise ValueError(f"parameter 'backend' = {backend!r} is not allowed: must be one of "
+        raise ValueError(f"parameter 'backend' = {shown(backend)} is not allowed: must be one of "
                          f"{list(BACKENDS)}")
     if backend == "joblib" and importlib.util.find_spec("joblib") is None:
         warnings.warn("joblib is not installed (pip install 'mmcsim[sweep]'): running the "

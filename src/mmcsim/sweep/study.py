@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from mmcsim._text import shown, shown_names
 from mmcsim.plant.params import TABLE_III
 from mmcsim.results.metrics import METRIC_COLUMNS
 from mmcsim.studies.scenario import _SECTIONS, Scenario, scenario_from_dict
@@ -71,32 +72,33 @@ def _range_count(key: str, spec: dict) -> int:
     """Number of values of a range, checked, without building it."""
     bad = sorted(set(spec) - _RANGE_KEYS)
     if bad:
-        raise ValueError(f"axis {key!r}: unknown range key(s) {bad}: allowed are "
+        raise ValueError(f"axis {shown(key)}: unknown range key(s) {shown_names(bad)}: allowed are "
                          f"{sorted(_RANGE_KEYS)}")
     if "start" not in spec or "stop" not in spec:
-        raise ValueError(f"axis {key!r}: a range needs 'start' and 'stop'")
+        raise ValueError(f"axis {shown(key)}: a range needs 'start' and 'stop'")
     start, stop = spec["start"], spec["stop"]
     for name, v in (("start", start), ("stop", stop)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"axis {key!r}: range {name} = {v!r} must be a finite number")
+            raise ValueError(f"axis {shown(key)}: range {name} = {shown(v)} must be a finite "
+                             "number")
     if ("num" in spec) == ("step" in spec):
-        raise ValueError(f"axis {key!r}: a range needs exactly one of 'num' or 'step'")
+        raise ValueError(f"axis {shown(key)}: a range needs exactly one of 'num' or 'step'")
     if "endpoint" in spec and not isinstance(spec["endpoint"], bool):
-        raise ValueError(f"axis {key!r}: endpoint = {spec['endpoint']!r} must be a boolean: "
-                         "true or false")
+        raise ValueError(f"axis {shown(key)}: endpoint = {shown(spec['endpoint'])} must be a "
+                         "boolean: true or false")
     if "step" in spec:
         step = spec["step"]
         if isinstance(step, bool) or not isinstance(step, (int, float)) or step == 0 or not \
                 math.isfinite(step) or (stop - start) / step < 0:
-            raise ValueError(f"axis {key!r}: step = {step!r} must be finite, non-zero and go "
-                             "from start towards stop")
+            raise ValueError(f"axis {shown(key)}: step = {shown(step)} must be finite, non-zero "
+                             "and go from start towards stop")
         q = (stop - start) / step + 1e-9
         if not math.isfinite(q) or q > 1e15:
-            raise ValueError(f"axis {key!r}: step = {step!r} gives too many values")
+            raise ValueError(f"axis {shown(key)}: step = {shown(step)} gives too many values")
         return int(math.floor(q)) + 1
     num = spec["num"]
     if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-        raise ValueError(f"axis {key!r}: num = {num!r} must be an integer >= 1")
+        raise ValueError(f"axis {shown(key)}: num = {shown(num)} must be an integer >= 1")
     return num
 
 
@@ -133,10 +135,10 @@ def expand_range(key: str, spec: dict) -> list:
         vals = np.linspace(start, stop, num, endpoint=endpoint)
     elif scale == "log":
         if start <= 0 or stop <= 0:
-            raise ValueError(f"axis {key!r}: a log range needs start, stop > 0")
+            raise ValueError(f"axis {shown(key)}: a log range needs start, stop > 0")
         vals = np.geomspace(start, stop, num, endpoint=endpoint)
     else:
-        raise ValueError(f"axis {key!r}: scale = {scale!r} must be 'lin' or 'log'")
+        raise ValueError(f"axis {shown(key)}: scale = {shown(scale)} must be 'lin' or 'log'")
     return [_round(float(v)) for v in vals]
 
 
@@ -157,21 +159,33 @@ def _check_axis_key(key: str) -> None:
         return
     sec, _, name = key.partition(".")
     if not name or sec not in _SECTIONS:
-        raise ValueError(f"unknown axis {key!r}: an axis is a dotted scenario key "
+        raise ValueError(f"unknown axis {shown(key)}: an axis is a dotted scenario key "
                          f"'<section>.<field>' with section in {sorted(_SECTIONS)}, or one of "
                          f"{list(DERIVED_AXES)}")
     fields_ = _SECTIONS[sec].__dataclass_fields__
     if name not in fields_:
-        raise ValueError(f"unknown axis {key!r}: section [{sec}] has no field {name!r}; allowed "
-                         f"are {sorted(fields_)}")
+        raise ValueError(f"unknown axis {shown(key)}: section [{sec}] has no field {shown(name)}; "
+                         f"allowed are {sorted(fields_)}")
+
+
+def _not_finite(v: Any) -> bool:
+    """A float NaN or infinity, also inside a list value (``[nan, 0.0]``)."""
+    if isinstance(v, (list, tuple)):
+        return any(_not_finite(x) for x in v)
+    return isinstance(v, float) and not math.isfinite(v)
 
 
 def _complex(key: str, v: Any) -> complex:
-    if isinstance(v, (list, tuple)) and len(v) == 2:
-        return complex(float(v[0]), float(v[1]))
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return complex(float(v))
-    raise ValueError(f"axis {key!r}: value {v!r} must be a number or [re, im]")
+    z = None
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        z = complex(float(v[0]), float(v[1]))
+    elif isinstance(v, (int, float)) and not isinstance(v, bool):
+        z = complex(float(v))
+    if z is None or not (math.isfinite(z.real) and math.isfinite(z.imag)):
+        raise ValueError(f"axis {shown(key)}: value {shown(v)} must be a finite number or "
+                         "[re, im]")
+    return z
 
 
 @dataclass(frozen=True)
@@ -279,19 +293,27 @@ class Study:
             if key.startswith(SET_PREFIX):
                 table = self.sets.get(key)
                 if not isinstance(table, dict):
-                    raise ValueError(f"axis {key!r}: an override-set axis needs sets[{key!r}], "
-                                     "a mapping label -> overrides")
+                    raise ValueError(f"axis {shown(key)}: an override-set axis needs "
+                                     f"sets[{shown(key)}], a mapping label -> overrides")
                 missing = [v for v in vals if v not in table]
                 if missing:
-                    raise ValueError(f"axis {key!r}: labels {missing} have no overrides in "
+                    raise ValueError(f"axis {shown(key)}: labels {shown_names(missing)} have no "
+                                     "overrides in "
                                      "sets")
                 continue
             _check_axis_key(key)
             if not isinstance(vals, (list, tuple)) or len(vals) == 0:
-                raise ValueError(f"axis {key!r}: values must be a non-empty list, got {vals!r}")
+                raise ValueError(f"axis {shown(key)}: values must be a non-empty list, got "
+                                 f"{shown(vals)}")
+            for v in vals:
+                if _not_finite(v):
+                    raise ValueError(f"axis {shown(key)}: value {shown(v)} is not allowed: axis "
+                                     "values must be finite numbers (a NaN or an infinity is no "
+                                     "grid point, and results.csv writes NaN as an empty cell)")
         bad = [m for m in self.metrics if m not in METRIC_COLUMNS]
         if bad:
-            raise ValueError(f"unknown metric(s) {bad}: allowed are {list(METRIC_COLUMNS)}")
+            raise ValueError(f"unknown metric(s) {shown_names(bad)}: allowed are "
+                             f"{list(METRIC_COLUMNS)}")
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -341,7 +363,7 @@ class Study:
                 elif v in TABLE_III:
                     v = list(TABLE_III[v])
                 else:
-                    raise ValueError(f"axis {key!r}: value {v!r} must be 'none', one of "
+                    raise ValueError(f"axis {shown(key)}: value {shown(v)} must be 'none', one of "
                                      f"{sorted(TABLE_III)} or 6 numbers")
             d[sec][name] = v
         if any(k in DERIVED_AXES for k in values):
@@ -357,15 +379,20 @@ class Study:
             sag.frt_current_pu() if sag is not None else None)
         ratio = values.get("neg_ratio", abs(un) / abs(up) if abs(up) > 0 else 0.0)
         mag = values.get("pos_mag", abs(up))
-        if isinstance(mag, bool) or not isinstance(mag, (int, float)) or not mag > 0:
-            raise ValueError(f"axis 'pos_mag': value {mag!r} must be a number > 0")
+        if isinstance(mag, bool) or not isinstance(mag, (int, float)) or not (
+                math.isfinite(mag) and mag > 0):
+            raise ValueError(f"axis 'pos_mag': value {shown(mag)} must be a finite number > 0")
         up = cmath.rect(float(mag), cmath.phase(up) if abs(up) > 0 else 0.0)
-        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or ratio < 0:
-            raise ValueError(f"axis 'neg_ratio': value {ratio!r} must be a number >= 0")
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not (
+                math.isfinite(ratio) and ratio >= 0):
+            raise ValueError(f"axis 'neg_ratio': value {shown(ratio)} must be a finite number >= "
+                             "0")
         if "neg_angle_deg" in values:
             ang = values["neg_angle_deg"]
-            if isinstance(ang, bool) or not isinstance(ang, (int, float)):
-                raise ValueError(f"axis 'neg_angle_deg': value {ang!r} must be a number")
+            if isinstance(ang, bool) or not isinstance(ang, (int, float)) or not math.isfinite(
+                    ang):
+                raise ValueError(f"axis 'neg_angle_deg': value {shown(ang)} must be a finite "
+                                 "number")
             rel = math.radians(ang)
         else:
             rel = cmath.phase(un) - cmath.phase(up) if abs(un) > 0 else 0.0
@@ -433,7 +460,7 @@ def _base_scenario(paper: dict | None, base: dict | None) -> Scenario:
 
         bad = sorted(set(paper) - _PAPER_KEYS)
         if bad:
-            raise ValueError(f"unknown key(s) {bad} in [study.paper]: allowed are "
+            raise ValueError(f"unknown key(s) {shown_names(bad)} in [study.paper]: allowed are "
                              f"{sorted(_PAPER_KEYS)}")
         kw = dict(paper)
         name = kw.pop("scenario", "rated")
@@ -482,28 +509,30 @@ def study_from_dict(d: dict, allow_large: bool = False,
     allowed = {"study", "base", "axes"}
     bad = sorted(set(d) - allowed)
     if bad:
-        raise ValueError(f"unknown table(s) {bad} in study file: allowed are {sorted(allowed)}")
+        raise ValueError(f"unknown table(s) {shown_names(bad)} in study file: allowed are "
+                         f"{sorted(allowed)}")
     st = d.get("study", {})
     if not isinstance(st, dict):
-        raise ValueError(f"parameter 'study' = {st!r} is not allowed: must be a table [study]")
+        raise ValueError(f"parameter 'study' = {shown(st)} is not allowed: must be a table [study]")
     st = dict(st)
     bad = sorted(set(st) - _STUDY_KEYS)
     if bad:
-        raise ValueError(f"unknown key(s) {bad} in [study]: allowed are {sorted(_STUDY_KEYS)}")
+        raise ValueError(f"unknown key(s) {shown_names(bad)} in [study]: allowed are "
+                         f"{sorted(_STUDY_KEYS)}")
     name = check_name(st.get("name", "sweep"), "study.name")
     description = st.get("description", "")
     if not isinstance(description, str):
-        raise ValueError(f"parameter 'study.description' = {description!r} is not allowed: "
+        raise ValueError(f"parameter 'study.description' = {shown(description)} is not allowed: "
                          "must be a string")
     save_netcdf = st.get("save_netcdf", False)
     if not isinstance(save_netcdf, bool):
-        raise ValueError(f"parameter 'study.save_netcdf' = {save_netcdf!r} is not allowed: "
+        raise ValueError(f"parameter 'study.save_netcdf' = {shown(save_netcdf)} is not allowed: "
                          "must be a boolean: true or false")
     metrics = st.get("metrics", DEFAULT_METRICS)
     if isinstance(metrics, list) and all(isinstance(m, str) for m in metrics):
         metrics = tuple(metrics)
     elif not isinstance(metrics, tuple):
-        raise ValueError(f"parameter 'study.metrics' = {metrics!r} is not allowed: must be a "
+        raise ValueError(f"parameter 'study.metrics' = {shown(metrics)} is not allowed: must be a "
                          "list of metric names")
     axes_in = d.get("axes", st.get("axes"))
     if not isinstance(axes_in, dict) or not axes_in:
@@ -524,10 +553,11 @@ def study_from_dict(d: dict, allow_large: bool = False,
             axes[key] = [val]
     paper = st.get("paper")
     if paper is not None and not isinstance(paper, dict):
-        raise ValueError(f"parameter 'study.paper' = {paper!r} is not allowed: must be a table")
+        raise ValueError(f"parameter 'study.paper' = {shown(paper)} is not allowed: must be a "
+                         "table")
     base_in = d.get("base", st.get("base"))
     if base_in is not None and not isinstance(base_in, dict):
-        raise ValueError(f"parameter 'base' = {base_in!r} is not allowed: must be a table")
+        raise ValueError(f"parameter 'base' = {shown(base_in)} is not allowed: must be a table")
     base = _base_scenario(paper, base_in)
     return Study(name=name, axes=axes, base=base, metrics=metrics, description=description,
                  save_netcdf=save_netcdf)
@@ -641,11 +671,11 @@ def preset_study(name: str, resolution: str = "coarse",
     from mmcsim.faults import internal_singular
 
     if name not in PRESETS:
-        raise ValueError(f"parameter 'preset' = {name!r} is not allowed: must be one of "
+        raise ValueError(f"parameter 'preset' = {shown(name)} is not allowed: must be one of "
                          f"{sorted(PRESETS)}")
     if resolution not in PRESETS[name]:
-        raise ValueError(f"parameter 'resolution' = {resolution!r} is not allowed: must be one "
-                         f"of {sorted(PRESETS[name])}")
+        raise ValueError(f"parameter 'resolution' = {shown(resolution)} is not allowed: must be "
+                         f"one of {sorted(PRESETS[name])}")
     sizes = PRESETS[name][resolution]
     base = {"sim": {"model": "averaged", "t_end": 1.5, "rec_dt": 1e-3},
             "fault": {"kind": "bollen", "sag_type": "C", "V": 0.0, "t_start": 0.5,
