@@ -110,11 +110,12 @@ def test_first_run_as_documented(page, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert run_mmcsim(["run"]) == 0
     printed = capsys.readouterr().out.strip().splitlines()[-1]
-    # the page's line, with "..." for the part that is elided there and exact otherwise up to
-    # the first number (the peaks themselves depend on the controller's tuning)
-    head, tail = shown.split("...", 1)
-    assert printed.startswith(head.split(" 0.")[0]), (printed, shown)
-    assert printed.endswith(tail.strip()), (printed, shown)
+    # the page's line as the run prints it, the figures included; only the wall time is the
+    # machine's own
+    def wall(line):
+        return re.sub(r"\[[0-9.]+ s wall\]", "[... s wall]", line)
+
+    assert wall(printed) == wall(shown), (printed, shown)
     assert files == ["result.nc", "config.toml", "config.json", "metrics.csv", "summary.png"]
     for f in files:
         assert (tmp_path / folder / f).stat().st_size > 0, f

@@ -91,7 +91,10 @@ def test_the_estimate_follows_the_engine_layout(result):
     t_sub = budget.run_seconds(3.0, 20e-6, "submodule", 433)
     assert t_avg == pytest.approx(3.0 / budget.COST["averaged"]["realtime"])
     assert t_sub == pytest.approx(3.0 / budget.COST["submodule"]["realtime"])
-    assert budget.run_seconds(3.0, 20e-6, "submodule", 866) > 1.8 * t_sub
+    # the cost against N follows the measured one (docs/benchmarks.md: 0.772 us per step at
+    # N = 433, 1.327 us at N = 1000)
+    assert budget.run_seconds(3.0, 20e-6, "submodule", 1000) / t_sub == pytest.approx(
+        1.327 / 0.772, rel=0.06)
 
 
 def test_submodule_state_counts_for_a_huge_N():

@@ -16,9 +16,12 @@ from typing import Any
 
 #: Longest echo of a value in a message, in characters.
 ECHO_MAX_CHARS = 80
-#: Longest message line (:func:`one_line`), in characters: the echoed values (at most
-#: :data:`ECHO_MAX_CHARS` each), the key and what is allowed fit in it.
-LINE_MAX_CHARS = 600
+#: Longest message line (:func:`one_line`), in characters: a path, the echoed values (at
+#: most :data:`ECHO_MAX_CHARS` each, a list of names :data:`NAMES_MAX_CHARS`), the key and
+#: what is allowed (the 45 keys of ``[control]`` take 450) fit in it.
+LINE_MAX_CHARS = 1000
+#: Longest echo of a list of names (:func:`shown_names`), in characters.
+NAMES_MAX_CHARS = 160
 
 _REPR = reprlib.Repr()
 _REPR.maxlevel = 3
@@ -121,10 +124,15 @@ def shown_names(names: Any, limit: int = 8) -> str:
     Returns
     -------
     str
-        ``['a', 'b', 'c']``, or ``['a', 'b', ... (63 in all)]`` for a long list.
+        ``['a', 'b', 'c']``, or ``['a', 'b', ... (63 in all)]`` for a long list (at most
+        ``limit`` names and about :data:`NAMES_MAX_CHARS` characters).
     """
     names = [str(n) for n in names]
-    head = ", ".join(shown(n, 40) for n in names[:limit])
-    if len(names) <= limit:
-        return f"[{head}]"
-    return f"[{head}, ... ({len(names)} in all)]"
+    shown_ = []
+    for n in names[:limit]:
+        shown_.append(shown(n, 40))
+        if sum(len(x) + 2 for x in shown_) > NAMES_MAX_CHARS - 20:
+            break
+    if len(shown_) == len(names):
+        return f"[{', '.join(shown_)}]"
+    return f"[{', '.join(shown_)}, ... ({len(names)} in all)]"

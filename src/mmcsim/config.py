@@ -248,10 +248,27 @@ def file_base(base: str | None = None, method: int | None = None, model: str | N
     return sc
 
 
-#: What the TOML reader cannot read, whatever the file says: values nested deeper than this
-#: many arrays or tables (Python's recursion limit in :mod:`tomllib`), in words for messages.
-TOML_NESTING_RULE = ("values nested at most a few hundred arrays or tables deep (mmcsim's own "
-                     "values are at most two deep)")
+#: Deepest nesting of arrays and tables a TOML document may have (a section is one level,
+#: ``[axes]`` with ``"frt_current" = [[0.0, 0.94]]`` three): mmcsim's own files need at most
+#: four; a fixed bound, so that no reader below (tomllib, the checks, the hashes) runs into
+#: Python's recursion limit, which depends on how deep the caller's stack already is.
+TOML_MAX_DEPTH = 32
+TOML_NESTING_RULE = (f"values nested at most {TOML_MAX_DEPTH} arrays or tables deep (mmcsim's "
+                     "own files need at most four)")
+
+
+def _depth(doc: Any) -> int:
+    """Nesting depth of arrays and tables (iterative: any depth)."""
+    deepest, stack = 0, [(doc, 0)]
+    while stack:
+        obj, d = stack.pop()
+        if isinstance(obj, dict):
+            obj = obj.values()
+        elif not isinstance(obj, list):
+            continue
+        deepest = max(deepest, d)
+        stack.extend((x, d + 1) for x in obj)
+    return deepest
 
 
 def parse_toml(text: str, source: str) -> dict:
@@ -272,22 +289,24 @@ def parse_toml(text: str, source: str) -> dict:
     Raises
     ------
     ValueError
-        Not valid TOML; values nested deeper than the reader can follow (a
-        ``RecursionError`` inside :mod:`tomllib`); an integer with more digits than Python
-        converts (4300).
+        Not valid TOML; values nested deeper than :data:`TOML_MAX_DEPTH`; an integer with
+        more digits than Python converts (4300).
     """
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{source}: not valid TOML: {exc}") from None
     except RecursionError:
-        raise ValueError(f"{source}: not allowed: a value is nested too deeply to be read; "
-                         f"allowed are {TOML_NESTING_RULE}") from None
+        doc = None
     except ValueError as exc:  # int(): "Exceeds the limit (4300 digits) ..."
         digits = "integer string conversion" in str(exc)
         raise ValueError(f"{source}: not allowed: " + (
             "an integer has more than 4300 digits (the most Python reads); no setting needs "
             "more than 19" if digits else f"not readable as TOML: {exc}")) from None
+    if doc is None or _depth(doc) > TOML_MAX_DEPTH:
+        raise ValueError(f"{source}: not allowed: a value is nested too deeply; allowed are "
+                         f"{TOML_NESTING_RULE}")
+    return doc
 
 
 def read_toml(path: str | os.PathLike, key: str = "file") -> dict:
@@ -573,17 +592,17 @@ def parse_value(text: str) -> Any:
     Raises
     ------
     ValueError
-        For a value the TOML reader cannot take although it is TOML (nested too deeply, an
-        integer of more than 4300 digits; :func:`parse_toml`).
+        For a value the TOML reader refuses although it is TOML (nested deeper than
+        :data:`TOML_MAX_DEPTH`, an integer of more than 4300 digits; :func:`parse_toml`).
     """
     val = text.strip()
     try:
-        doc = tomllib.loads(f"v = {val}")
+        tomllib.loads(f"v = {val}")
     except tomllib.TOMLDecodeError:
         return val
-    except (RecursionError, ValueError):  # nested too deeply, an integer of > 4300 digits
-        parse_toml(f"v = {val}", "the value")  # raises the one-line message
-        raise
+    except (RecursionError, ValueError):  # too deep, an integer of > 4300 digits: below
+        pass
+    doc = parse_toml(f"v = {val}", "the value")  # the checks of every TOML document
     if set(doc) != {"v"}:  # "1\nx = 2": more than one value
         return val
     return doc["v"]

@@ -188,11 +188,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code.
     """
     argv = [*(sys.argv[1:] if argv is None else argv)]
-    parser = build_parser(argv)
     try:
+        parser = build_parser(argv)  # imports the command's modules: may take a second
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0) if isinstance(exc.code, int) else EXIT_USAGE
+    except KeyboardInterrupt:
+        return fail("interrupted (nothing was written)", EXIT_INTERRUPTED)
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_OK

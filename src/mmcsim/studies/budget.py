@@ -44,15 +44,17 @@ from mmcsim.sim.signals import RECORD_ROW
 if TYPE_CHECKING:  # pragma: no cover
     from mmcsim.studies.scenario import Scenario
 
-#: Measured cost of the engine (``docs/benchmarks.md``, "Engine", this machine, closed loop):
-#: real-time factor (simulated seconds per wall second) at the reference plant step
-#: :data:`REFERENCE` ``dt`` and, for the per-submodule model, at ``N = REFERENCE["N"]``;
-#: ``n_share`` is the part of a step's cost that grows linearly with N (the per-submodule
-#: sums, updates and sorting: 7.5 of 8.1 us per step at N = 433). Update this one table when
-#: the engine gets faster.
+#: Measured cost of the engine (``docs/benchmarks.md``, the newest section: the reference
+#: machine, closed loop, 7 s at the paper's ratings): real-time factor (simulated seconds per
+#: wall second) at the reference plant step :data:`REFERENCE` ``dt`` and, for the
+#: per-submodule model, at ``N = REFERENCE["N"]`` (averaged 67.3x, per submodule 26.2x);
+#: ``n_share`` is the part of a step's cost that grows linearly with N (a line through the
+#: measured 0.458, 0.497, 0.582, 0.772, 1.327 us per step at N = 50, 100, 200, 433, 1000:
+#: 0.40 us + 0.92 ns x N, so half of the 0.80 us at N = 433). Update this one table when the
+#: engine gets faster.
 COST = {
-    "averaged": {"realtime": 30.0, "n_share": 0.0},
-    "submodule": {"realtime": 2.5, "n_share": 0.93},
+    "averaged": {"realtime": 67.0, "n_share": 0.0},
+    "submodule": {"realtime": 26.0, "n_share": 0.5},
 }
 #: Plant step and submodule count at which :data:`COST` was measured.
 REFERENCE = {"dt": 20e-6, "N": 433}

@@ -112,6 +112,8 @@ class FaultSpec:
                                  "be a finite complex number [re, im] with magnitude <= "
                                  f"{limit} pu")
         self.sag()  # validates type, V, phase through the fault library
+        if self.kind in ("none", "sequence"):  # unused by these kinds, but never a misread
+            BollenSag(self.sag_type, self.V, self.phase)
 
     def sag(self) -> Sag | None:
         """The fault library object (None for ``kind = "none"``)."""

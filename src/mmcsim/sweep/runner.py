@@ -29,6 +29,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -179,7 +180,32 @@ def _joblib(tasks: list[tuple], n_jobs: int | None = None, func: Callable = run_
             from exc
     par = Parallel(n_jobs=n_jobs or -1, return_as="generator_unordered", batch_size=1,
                    pre_dispatch="2*n_jobs")
-    yield from par(delayed(func)(*t) for t in tasks)
+    with _workers_ignore_sigint():
+        results = par(delayed(func)(*t) for t in tasks)  # spawns the worker processes
+    yield from results
+
+
+@contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """Start worker processes that ignore Ctrl-C (SIGINT); this process still gets it.
+
+    A Ctrl-C in a terminal goes to the whole process group. Workers that received it would
+    each print a traceback (often in the middle of their imports); instead this process
+    stops the sweep (the finished rows are on disk) and shuts the pool down. An ignored
+    SIGINT is inherited by the processes started meanwhile (a Python process keeps it
+    ignored); the handler of this process is back as soon as they are started.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,

@@ -169,10 +169,15 @@ def _check_axis_key(key: str) -> None:
 
 
 def _not_finite(v: Any) -> bool:
-    """A float NaN or infinity, also inside a list value (``[nan, 0.0]``)."""
-    if isinstance(v, (list, tuple)):
-        return any(_not_finite(x) for x in v)
-    return isinstance(v, float) and not math.isfinite(v)
+    """A float NaN or infinity, also inside a list value (``[nan, 0.0]``; any depth)."""
+    stack = [v]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, (list, tuple)):
+            stack.extend(x)
+        elif isinstance(x, float) and not math.isfinite(x):
+            return True
+    return False
 
 
 def _complex(key: str, v: Any) -> complex:
