@@ -202,3 +202,62 @@ def test_offline_inventories_hold_what_the_docs_link_to():
     for key in ("iterable std:term", "sequence std:term", "path-like object std:term",
                 "bltin-boolean-values std:label"):
         assert key in py_inv, key
+
+
+def test_the_user_guide_lists_the_attributes_result_nc_has(tmp_path):
+    """The user guide's list of result.nc attributes is the one a saved result has (it listed
+    scenario_json and resolved_config_json, which no result has had for a long time)."""
+    from mmcsim.io.dataset import _LEGACY_CONFIG_ATTRS, RUN_ATTRS
+    from mmcsim.io.netcdf import provenance_attrs
+
+    para = (ROOT / "docs" / "user-guide.md").read_text(encoding="utf-8").split(
+        "Dataset attributes", 1)[1].split("\n\n", 1)[0]
+    current, older = para.split("Files of older versions", 1)
+    named = set(re.findall(r"`([A-Za-z_]+)`", current))
+    written = set(RUN_ATTRS) | set(provenance_attrs())
+    assert written <= named, written - named
+    assert not (named & set(_LEGACY_CONFIG_ATTRS)), named & set(_LEGACY_CONFIG_ATTRS)
+    assert set(_LEGACY_CONFIG_ATTRS) <= set(re.findall(r"`([A-Za-z_]+)`", older))
+
+
+def test_one_speed_figure_for_the_models_from_the_benchmarks():
+    """Every page states the same speed of the two models, the one of docs/benchmarks.md
+    (newest section), which is also the table the time estimates use."""
+    from mmcsim.studies.budget import COST
+
+    newest = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8").split("\n## ")[1]
+    avg = float(re.search(r"\*\*averaged ([0-9.]+)x\*\* real time", newest).group(1))
+    sub = float(re.search(r"\*\*per submodule at N = 433 ([0-9.]+)x\*\*", newest).group(1))
+    assert COST["averaged"]["realtime"] == pytest.approx(avg, rel=0.02)
+    assert COST["submodule"]["realtime"] == pytest.approx(sub, rel=0.02)
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    found = 0
+    for page in pages:
+        if page.name == "benchmarks.md":
+            continue
+        text = " ".join(page.read_text(encoding="utf-8").split())
+        for m in re.finditer(r"submodule[^.;]*?\(?~?([0-9.]+)x slower|About ([0-9.]+) times the "
+                             r"run time", text):
+            ratio = float(m.group(1) or m.group(2))
+            assert ratio == pytest.approx(avg / sub, rel=0.05), (page.name, m.group(0))
+            found += 1
+        for m in re.finditer(r"\(([0-9.]+)x against ([0-9.]+)x faster than real time", text):
+            assert (float(m.group(1)), float(m.group(2))) == (round(sub), round(avg)), m.group(0)
+            found += 1
+        for m in re.finditer(r"averaged model runs about ([0-9.]+) times faster than real time, "
+                             r"the per-submodule model about ([0-9.]+) times", text):
+            assert (float(m.group(1)), float(m.group(2))) == (round(avg), round(sub)), m.group(0)
+            found += 1
+    assert found >= 3
+
+
+def test_the_user_guide_says_where_each_command_writes_by_default():
+    """The default folders are made in the current folder, as the commands make them; map DIR
+    writes into DIR (it read as if everything went under out/)."""
+    text = " ".join((ROOT / "docs" / "user-guide.md").read_text(encoding="utf-8").split())
+    para = text.split("**Names and paths.**", 1)[1].split("**", 1)[0]
+    assert "created in the current folder" in para
+    for folder in ("`out/<scenario>-m<method>-<model>/` for `run`", "`sweep_<name>/` for `sweep`",
+                   "`map_<preset>_<resolution>/` for `map --preset`",
+                   "`reproduce_out/` for `reproduce`", "`mmcsim map DIR`"):
+        assert folder in para, folder

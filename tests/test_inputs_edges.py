@@ -187,6 +187,20 @@ def test_a_map_of_a_table_with_only_its_header_is_refused(sweep, tmp_path, capsy
     refused(capsys, ["map", str(d)], str(table), "no finished run")
 
 
+def test_a_map_of_a_sweep_folder_writes_into_that_folder_only(sweep, tmp_path, monkeypatch,
+                                                              capsys):
+    """Where ``mmcsim map DIR`` writes (the user guide read as if under out/): into DIR."""
+    d = tmp_path / "sw"
+    shutil.copytree(sweep, d)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    assert cli.main(["map", str(d)]) == 0
+    printed = [Path(x) for x in capsys.readouterr().out.split() if x != "wrote"]
+    assert not list(cwd.iterdir()) and printed and all(p.parent == d for p in printed)
+    assert (d / "map_summary.csv").is_file()
+
+
 # ---------------------------------------------------------------- wrong exit code
 @settings(max_examples=30, suppress_health_check=SHARED_OK)
 @given(n=st.integers(1, 40), length=st.integers(1, 255),
