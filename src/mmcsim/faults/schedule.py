@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from mmcsim._text import shown
 from mmcsim.faults import _validate as _v
 from mmcsim.faults.sags import BalancedPreFault, Sag
 from mmcsim.refcalc.sequences import phasor_to_inst_rot, seq_to_abc
@@ -93,29 +92,29 @@ class GridSchedule:
         elif isinstance(sags, Iterable):
             sags = tuple(sags)
         else:
-            raise ValueError(f"sags must be a sag or an iterable of sags, got {shown(sags)}")
+            raise ValueError(f"sags must be a sag or an iterable of sags, got {sags!r}")
         for i, s in enumerate(sags):
             if not isinstance(s, Sag) or isinstance(s, BalancedPreFault):
                 raise ValueError(
                     f"sags[{i}] must be a fault object (BollenSag, SequenceSag, "
-                    f"InternalSingularSag), got {shown(s)}"
+                    f"InternalSingularSag), got {s!r}"
                 )
             if not s.t_start > 0.0:
                 raise ValueError(
                     f"sags[{i}].t_start must be > 0 s in a schedule (the first segment is "
-                    f"the pre-fault grid), got {shown(s.t_start)}"
+                    f"the pre-fault grid), got {s.t_start!r}"
                 )
         sags = tuple(sorted(sags, key=lambda s: s.t_start))
         for prev, nxt in zip(sags, sags[1:], strict=False):
             if nxt.t_start < prev.t_clear:
                 raise ValueError(
                     "sags must not overlap: a fault starting at t_start = "
-                    f"{shown(nxt.t_start)} s begins before the previous one clears at "
-                    f"t_clear = {shown(prev.t_clear)} s"
+                    f"{nxt.t_start!r} s begins before the previous one clears at "
+                    f"t_clear = {prev.t_clear!r} s"
                 )
         base = _v.real_number("u_base_phase", self.u_base_phase)
         if base <= 0.0:
-            raise ValueError(f"u_base_phase must be a positive voltage in V, got {shown(base)}")
+            raise ValueError(f"u_base_phase must be a positive voltage in V, got {base!r}")
         object.__setattr__(self, "sags", sags)
         object.__setattr__(self, "u_base_phase", base)
 

@@ -31,7 +31,6 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from mmcsim._text import shown
 from mmcsim.plant.arms import (
     ARM_STATE,
     MODELS,
@@ -96,7 +95,7 @@ def build_plant(params: MMCParams, model: str, sorting: bool = True,
     Plant
     """
     if model not in MODELS:
-        raise ValueError(f"parameter 'model' = {shown(model)} is not allowed: must be one of "
+        raise ValueError(f"parameter 'model' = {model!r} is not allowed: must be one of "
                          f"{MODELS}")
     R6, L6 = params.arm_RL()
     net = network_record(R6, L6, params.L_s, params.R_s, params.L_dc, params.R_dc,
