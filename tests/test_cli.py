@@ -293,3 +293,11 @@ def test_python_dash_m():
     r = subprocess.run([sys.executable, "-m", "mmcsim", "list", "models"], capture_output=True,
                        text=True)
     assert r.returncode == 0 and "averaged" in r.stdout
+
+
+def test_list_signals_names_every_recorded_signal(capsys):
+    from mmcsim.sim.signals import SIGNALS
+
+    assert cli.main(["list", "signals"]) == 0
+    names = [line.split()[0] for line in capsys.readouterr().out.splitlines()[1:]]
+    assert names == sorted(SIGNALS)
