@@ -108,6 +108,17 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
         have to hold negative energy), e.g. at a very low ``op.U_g`` for the given power or a
         very large ``params.N`` for the given ``params.C_SM``.
     """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        ss = _steady_state(params, op, t0)
+    if not all(np.all(np.isfinite(x)) for x in (ss.i_arm0, ss.vsum0, ss.E_ripple, ss.I_dc,
+                                                 ss.A)):
+        raise ValueError(f"operating point {_op_text(op)} is infeasible with these parameters: "
+                         "its steady state is not a finite number (the parameters' products "
+                         "leave a float's range); choose parameters of a real converter")
+    return ss
+
+
+def _steady_state(params: MMCParams, op: OperatingPoint, t0: float) -> SteadyState:
     w = params.omega
     U_g = complex(op.U_g) * params.U_base
     S = (op.P + 1j * op.Q) * params.S_n
