@@ -82,34 +82,41 @@ def _numeric_fields():
     return out
 
 
-EDGE_FLOATS = st.sampled_from([1e308, -1e308, 1e300, 1e200, 1e150, 1e-300, 1e-308, 5e-324,
-                               -5e-324, 0.0, -0.0, 1e30, -1e30])
+#: Numbers at the edges of the float range, and integers beyond int64.
+EDGE_FLOATS = (1e308, -1e308, 1e300, 1e200, 1e150, 1e-300, 1e-308, 5e-324, -5e-324, 0.0, -0.0,
+               1e30, -1e30)
+EDGE_INTS = (2**63, -(2**63), 10**30, 10**100, 0, -1)
 
 
-@settings(max_examples=150)
-@given(field=st.sampled_from(_numeric_fields()), v=EDGE_FLOATS,
-       big_int=st.sampled_from([2**63, -(2**63), 10**30, 10**100, 0, -1]))
-def test_edge_numbers_are_refused_or_accepted_never_an_internal_error(field, v, big_int):
-    """Every numeric field at the edges of the float range (and integers beyond int64): the
-    checks before a run refuse it with a ValueError or accept it, without an overflow or a
-    numpy warning on the way (the issue: params.U_dc = 1e308, sim.t_end = 1e308)."""
+def test_edge_numbers_are_refused_or_accepted_never_an_internal_error():
+    """Every numeric field at every edge value, exhaustively (not sampled: a sample missed
+    z_arm_pu = 1e300 once): the checks before a run refuse it with a one-line ValueError or
+    accept it, without an overflow or a numpy warning on the way (the issue:
+    params.U_dc = 1e308, sim.t_end = 1e308)."""
     import warnings
 
     from mmcsim.studies.budget import check_scenario
     from mmcsim.studies.paper import paper_scenario
     from mmcsim.studies.scenario import check_operating_point, scenario_from_dict
 
-    sec, name, t = field
-    value = [v, 0.1] if "complex" in t else big_int if t.startswith("int") else v
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        try:
-            sc = scenario_from_dict({sec: {name: value}}, paper_scenario("ac_C"))
-            check_scenario(sc)
-            check_operating_point(sc)
-            sc.grid()
-        except ValueError as exc:
-            assert "\n" not in str(exc) and len(str(exc)) < LINE_MAX_CHARS
+    base = paper_scenario("ac_C")
+    for sec, name, t in _numeric_fields():
+        values = EDGE_INTS if t.startswith("int") else (
+            [[v, 0.1] for v in EDGE_FLOATS] + [[0.1, v] for v in EDGE_FLOATS]
+            if "complex" in t else EDGE_FLOATS)
+        for value in values:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                try:
+                    sc = scenario_from_dict({sec: {name: value}}, base)
+                    check_scenario(sc)
+                    check_operating_point(sc)
+                    sc.grid()
+                except ValueError as exc:
+                    assert "\n" not in str(exc) and len(str(exc)) < LINE_MAX_CHARS, (
+                        sec, name, value, str(exc))
+                except Exception as exc:  # noqa: BLE001 - the point of the test
+                    pytest.fail(f"{sec}.{name} = {value!r}: {type(exc).__name__}: {exc}")
 
 
 def test_overflowing_settings_are_refused_by_the_command(tmp_path, capsys):
@@ -495,8 +502,11 @@ def test_joblib_workers_ignore_ctrl_c(tmp_path):
     """The issue: Ctrl-C to the process group of a joblib sweep printed the workers'
     tracebacks and warnings. The workers ignore SIGINT; the sweep's process takes it."""
     pytest.importorskip("joblib")
+    from joblib.externals.loky import get_reusable_executor
+
     from mmcsim.sweep.runner import _joblib
 
+    get_reusable_executor().shutdown(wait=True)  # workers started by this call
     handlers = set(_joblib([()] * 4, n_jobs=2, func=_sigint_handler))
     assert handlers == {"ignored"}
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

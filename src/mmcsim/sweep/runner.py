@@ -181,8 +181,21 @@ def _joblib(tasks: list[tuple], n_jobs: int | None = None, func: Callable = run_
     par = Parallel(n_jobs=n_jobs or -1, return_as="generator_unordered", batch_size=1,
                    pre_dispatch="2*n_jobs")
     with _workers_ignore_sigint():
-        results = par(delayed(func)(*t) for t in tasks)  # spawns the worker processes
+        results = par(delayed(_in_worker)(func, *t) for t in tasks)  # spawns the workers
     yield from results
+
+
+def _in_worker(func: Callable, *args: Any) -> Any:
+    """Run one task in a joblib worker, Ctrl-C ignored there too.
+
+    The worker processes start with SIGINT ignored (:func:`_workers_ignore_sigint`); one that
+    the pool starts again later (an idle worker that timed out) did not, and ignores it from
+    its first task on.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return func(*args)
 
 
 @contextmanager
