@@ -507,8 +507,12 @@ def test_joblib_workers_ignore_ctrl_c(tmp_path):
     from mmcsim.sweep.runner import _joblib
 
     get_reusable_executor().shutdown(wait=True)  # workers started by this call
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     handlers = set(_joblib([()] * 4, n_jobs=2, func=_sigint_handler))
     assert handlers == {"ignored"}
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # with one job the tasks run here: this process keeps its Ctrl-C, also while they run
+    assert set(_joblib([()] * 2, n_jobs=1, func=_sigint_handler)) == {"handled"}
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 

@@ -29,7 +29,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -174,27 +174,30 @@ def _serial(tasks: list[tuple], **_: Any) -> Iterator[dict]:
 def _joblib(tasks: list[tuple], n_jobs: int | None = None, func: Callable = run_point,
             **_: Any) -> Iterator[dict]:
     try:
-        from joblib import Parallel, delayed
+        from joblib import Parallel, delayed, effective_n_jobs
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ImportError("the joblib backend needs joblib: pip install 'mmcsim[sweep]'") \
             from exc
     par = Parallel(n_jobs=n_jobs or -1, return_as="generator_unordered", batch_size=1,
                    pre_dispatch="2*n_jobs")
-    with _workers_ignore_sigint():
-        results = par(delayed(_in_worker)(func, *t) for t in tasks)  # spawns the workers
+    # with one job joblib runs the tasks here, in this process, which must keep its Ctrl-C
+    workers = effective_n_jobs(n_jobs or -1) > 1
+    with _workers_ignore_sigint() if workers else nullcontext():
+        results = par(delayed(_in_worker)(os.getpid(), func, *t) for t in tasks)
     yield from results
 
 
-def _in_worker(func: Callable, *args: Any) -> Any:
-    """Run one task in a joblib worker, Ctrl-C ignored there too.
+def _in_worker(parent: int, func: Callable, *args: Any) -> Any:
+    """Run one task of :func:`_joblib`; in a worker process, with Ctrl-C ignored there too.
 
     The worker processes start with SIGINT ignored (:func:`_workers_ignore_sigint`); one that
     the pool starts again later (an idle worker that timed out) did not, and ignores it from
-    its first task on.
+    its first task on. A task that runs in the sweep's own process (``parent``) leaves it.
     """
-    import signal
+    if os.getpid() != parent:
+        import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     return func(*args)
 
 
