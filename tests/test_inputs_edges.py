@@ -507,17 +507,20 @@ def test_joblib_workers_ignore_ctrl_c(tmp_path):
     from mmcsim.sweep.runner import _joblib
 
     get_reusable_executor().shutdown(wait=True)  # workers started by this call
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    handlers = set(_joblib([()] * 4, n_jobs=2, func=_sigint_handler))
-    assert handlers == {"ignored"}
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "before"
+    handlers = list(_joblib([()] * 4, n_jobs=2, func=_sigint_handler))
+    assert {h for h, _ in handlers} == {"ignored"}, handlers
+    assert os.getpid() not in {pid for _, pid in handlers}, handlers
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "after"
     # with one job the tasks run here: this process keeps its Ctrl-C, also while they run
-    assert set(_joblib([()] * 2, n_jobs=1, func=_sigint_handler)) == {"handled"}
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    here = list(_joblib([()] * 2, n_jobs=1, func=_sigint_handler))
+    assert here == [("handled", os.getpid())] * 2, here
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "after one job"
 
 
-def _sigint_handler() -> str:
-    return "ignored" if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else "handled"
+def _sigint_handler() -> tuple[str, int]:
+    ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    return ("ignored" if ignored else "handled"), os.getpid()
 
 
 # ---------------------------------------------------------------- existing outputs
