@@ -5,6 +5,7 @@
 >>> res.tripped, res.metrics()["peak_E_ul_rel"]                      # doctest: +SKIP
 >>> res = mmcsim.run("my_case.toml")                                 # a scenario file
 >>> res = mmcsim.run(mmcsim.Scenario(), overrides={"sim": {"t_end": 0.5}})
+>>> res = mmcsim.run("ac_C", method="mypkg.methods:damped_ls")     # doctest: +SKIP
 
 Everything returns a :class:`mmcsim.Result`.
 """
@@ -17,12 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from mmcsim.config import load_scenario_file
+from mmcsim.methods import method_spec
 from mmcsim.results import Result
 from mmcsim.studies.paper import PAPER_SCENARIOS, paper_scenario
 from mmcsim.studies.scenario import Scenario, scenario_from_dict
 
 
-def scenario(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None = None,
+def scenario(what: str | os.PathLike | Scenario = "ac_C", *, method: Any = None,
              model: str | None = None, timing: str | None = None,
              overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Resolve a scenario: a built-in name, a TOML scenario file or a :class:`Scenario`.
@@ -32,9 +34,11 @@ def scenario(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None 
     what : str, path-like or Scenario
         A built-in scenario name (``mmcsim list``: ``"rated"``, ``"ac_C"``, ...,
         ``"internal_D_dev10"``), the path of a TOML scenario file, or a scenario.
-    method : int, optional
-        Reference method (built-in scenarios default to 4; otherwise overrides
-        ``control.method``).
+    method : int, str, ReferenceMethod or callable, optional
+        Reference method (:mod:`mmcsim.methods`): 0-5, an import path
+        ``"package.module:function"``, or a method object or kernel function (registered in
+        this process under its import path). Built-in scenarios default to 4; otherwise it
+        overrides ``control.method``.
     model : {"averaged", "submodule"}, optional
         Arm model (built-in default ``"averaged"``; otherwise overrides ``sim.model``).
     timing : {"short", "paper"}, optional
@@ -46,6 +50,8 @@ def scenario(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None 
     -------
     Scenario
     """
+    if method is not None:
+        method = method_spec(method)
     if isinstance(what, Scenario):
         sc = what
     elif isinstance(what, str) and what in PAPER_SCENARIOS:
@@ -74,7 +80,7 @@ def scenario(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None 
     return scenario_from_dict(extra, base=sc) if extra else sc
 
 
-def run(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None = None,
+def run(what: str | os.PathLike | Scenario = "ac_C", *, method: Any = None,
         model: str | None = None, timing: str | None = None,
         overrides: Mapping[str, Any] | None = None,
         progress: Callable[[float, float], None] | None = None) -> Result:
@@ -84,8 +90,8 @@ def run(what: str | os.PathLike | Scenario = "ac_C", *, method: int | None = Non
     ----------
     what : str, path-like or Scenario
         A built-in scenario name, a TOML scenario file or a scenario (see :func:`scenario`).
-    method : int, optional
-        Reference method (0-4).
+    method : int, str, ReferenceMethod or callable, optional
+        Reference method (see :func:`scenario`).
     model : {"averaged", "submodule"}, optional
         Arm model.
     timing : {"short", "paper"}, optional

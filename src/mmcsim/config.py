@@ -137,6 +137,7 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
         Naming the offending key, its value and what is allowed.
     """
     from mmcsim.sim.engine import MODELS
+    from mmcsim.methods import method_spec
     from mmcsim.studies.paper import PAPER_SCENARIOS, TIMINGS
     from mmcsim.studies.scenario import scenario_from_dict
 
@@ -158,9 +159,11 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
     if bad:
         raise ValueError(f"{source}: unknown key(s) {bad} in section [output]: allowed are "
                          f"{list(OUTPUT_KEYS)}")
-    if method is not None and not (_is_int(method) and method in (0, 1, 2, 3, 4, 5)):
-        raise ValueError(f"{source}: parameter 'method' = {method!r} is not allowed: must be "
-                         "an integer 0, 1, 2, 3, 4 (the paper's) or 5 (joint allocation)")
+    if method is not None:
+        try:
+            method = method_spec(method)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
     if model is not None and model not in MODELS:
         raise ValueError(f"{source}: parameter 'model' = {model!r} is not allowed: must be one "
                          f"of {list(MODELS)}")
@@ -204,7 +207,8 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
                         allow_large=allow_large)
 
 
-def file_base(base: str | None = None, method: int | None = None, model: str | None = None,
+def file_base(base: str | None = None, method: int | str | None = None,
+              model: str | None = None,
               timing: str | None = None) -> Scenario:
     """The scenario a file starts from (:data:`FILE_DEFAULTS` for what it does not say).
 
@@ -212,8 +216,8 @@ def file_base(base: str | None = None, method: int | None = None, model: str | N
     ----------
     base : str, optional
         A built-in scenario (default ``"rated"``).
-    method : int, optional
-        Reference method (default 4).
+    method : int or str, optional
+        Reference method (default 4): a built-in number or an import path (:mod:`mmcsim.methods`).
     model : str, optional
         Arm model (default ``"averaged"``).
     timing : str, optional

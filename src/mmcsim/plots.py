@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import xarray as xr
 
-from mmcsim.io.dataset import as_dataset, config_of, fault_window, params_of
+from mmcsim.io.dataset import as_dataset, config_of, fault_window, method_title, params_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from mmcsim.results import Result
@@ -795,7 +795,7 @@ def _title(ds: xr.Dataset) -> str:
     cfg = config_of(ds)
     try:
         fault = fault_text(cfg["fault"]) if "fault" in cfg else cfg.get("description", "")
-        head = (f"{cfg.get('name', '')}: {fault} - Method {cfg['control']['method']}, "
+        head = (f"{cfg.get('name', '')}: {fault} - {method_title(cfg['control']['method'])}, "
                 f"{cfg['sim']['model']} model")
     except (KeyError, TypeError):
         head = str(ds.attrs.get("scenario", "mmcsim result"))

@@ -50,8 +50,9 @@ class Var:
         Dimension names of the shape; default ``("phase",)`` for (3,), ``("arm",)`` for (6,),
         ``name_0, name_1, ...`` otherwise.
     dtype : str
-        numpy type code of the elements: ``"f8"`` or ``"i8"`` (flags are ``i8`` 0/1: numba
-        has no boolean sub-arrays, and 8-byte fields keep every record aligned and packed).
+        numpy type code of the elements: ``"f8"``, ``"i8"`` or ``"c16"`` (a complex phasor,
+        two 8-byte words; flags are ``i8`` 0/1: numba has no boolean sub-arrays, and 8-byte
+        words keep every record aligned and packed).
     rate : str
         For recorded signals, one of :data:`RATES`: sampled at every plant step (``plant``),
         at the controller rate (``control``, held in between) or computed from other signals
@@ -74,8 +75,9 @@ class Var:
             raise ValueError(f"field name {self.name!r} is not an identifier")
         if self.rate not in RATES:
             raise ValueError(f"field {self.name!r}: rate {self.rate!r} is not one of {RATES}")
-        if self.dtype not in ("f8", "i8"):
-            raise ValueError(f"field {self.name!r}: dtype {self.dtype!r} is not 'f8' or 'i8'")
+        if self.dtype not in ("f8", "i8", "c16"):
+            raise ValueError(f"field {self.name!r}: dtype {self.dtype!r} is not 'f8', 'i8' "
+                             "or 'c16'")
         if isinstance(self.shape, int):
             object.__setattr__(self, "shape", (self.shape,))
         if self.dims is None and self.record is None:
@@ -92,6 +94,13 @@ class Var:
         if self.record is not None:
             return self.record.size
         return int(np.prod(self.shape, dtype=np.int64)) if self.shape else 1
+
+    @property
+    def words(self) -> int:
+        """Number of 8-byte words it occupies (a complex element is two)."""
+        if self.record is not None:
+            return self.record.words
+        return self.size * (2 if self.dtype == "c16" else 1)
 
     def numpy_field(self) -> tuple:
         """The ``(name, dtype[, shape])`` tuple of a numpy structured dtype."""
@@ -127,8 +136,8 @@ class Record:
         # 8-byte fields only: the dtype is aligned (numba emits aligned loads) and packed at
         # once, so every offset is 8 times the number of elements before it
         self.dtype = np.dtype([f.numpy_field() for f in self.fields], align=True)
-        if self.dtype.itemsize != 8 * self.size:
-            raise ValueError(f"record {name!r}: fields must be 8-byte types (f8, i8)")
+        if self.dtype.itemsize != 8 * self.words:
+            raise ValueError(f"record {name!r}: fields must be 8-byte types (f8, i8) or c16")
 
     # ------------------------------------------------------------------------------ access
     def __iter__(self) -> Iterator[Var]:
@@ -158,6 +167,11 @@ class Record:
     def size(self) -> int:
         """Total number of scalar elements."""
         return sum(f.size for f in self.fields)
+
+    @property
+    def words(self) -> int:
+        """Total number of 8-byte words (the record's size in bytes over 8)."""
+        return sum(f.words for f in self.fields)
 
     def zeros(self, n: int | None = None) -> np.ndarray:
         """A zero-filled record (``n`` None: a 1-element array; index ``[0]`` for the record).

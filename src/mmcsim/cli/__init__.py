@@ -168,6 +168,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code.
     """
     argv = [*(sys.argv[1:] if argv is None else argv)]
+    # a reference method given by import path (--method pkg.mod:fn) may live in the current
+    # folder, as with ``python -m``; appended, so it never shadows an installed package
+    cwd = os.getcwd()
+    if cwd not in sys.path and "" not in sys.path:
+        sys.path.append(cwd)
     parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)

@@ -92,6 +92,8 @@ def compare_labels(items: list[tuple[Path, Any]]) -> tuple[dict[str, Any], str]:
     (dict, str)
         Label -> result (in the given order) and the title, e.g. ``"ac_C, averaged model"``.
     """
+    from mmcsim.io.dataset import method_title
+
     ids = [_identity(r) for _, r in items]
     vary = [len({i[k] for i in ids}) > 1 for k in range(3)]
     if not any(vary):
@@ -102,7 +104,7 @@ def compare_labels(items: list[tuple[Path, Any]]) -> tuple[dict[str, Any], str]:
         if vary[0]:
             parts.append(name)
         if vary[1]:
-            parts.append(f"Method {method}")
+            parts.append(method_title(method))
         if vary[2]:
             parts.append(f"{model} model")
         labels.append(", ".join(parts))

@@ -49,7 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--scenarios", default=None,
                    help="comma-separated subset, e.g. ac_C,internal_C")
     p.add_argument("--methods", default="0,1,2,3,4,5",
-                   help="comma-separated methods (5: joint allocation, not a paper claim)")
+                   help="comma-separated methods: 0-4 the paper's; 5 (joint allocation) and "
+                        "import paths package.module:function of your own are extra columns, "
+                        "not paper claims")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     p.add_argument("--no-figures", action="store_true", help="table only")
     p.add_argument("--set", action="append", default=None, metavar="SECTION.KEY=VALUE",
@@ -91,13 +93,16 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.studies.paper import PAPER_SCENARIOS
     from mmcsim.studies.reproduce import reproduce
 
+    from mmcsim.methods import method_spec
+
     methods = []
     for x in str(args.methods).split(","):
-        x = x.strip()
-        if x not in ("0", "1", "2", "3", "4", "5"):
-            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: "
-                             "give a comma-separated subset of 0, 1, 2, 3, 4, 5")
-        methods.append(int(x))
+        try:
+            methods.append(method_spec(x.strip()))
+        except ValueError as exc:
+            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: give "
+                             f"a comma-separated list of 0-5 and import paths ({exc})") \
+                from None
     scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
     for x in scen or []:
         if x not in PAPER_SCENARIOS:
@@ -111,7 +116,7 @@ def main(args: argparse.Namespace) -> int:
                          "section.key=value overrides (the scenarios, methods and model are "
                          "--scenarios, --methods and --model)")
     if args.robustness is not None:
-        return _robustness(args, scen, overrides)
+        return _robustness(args, scen, overrides, methods)
     for flag, bad in (("--seed", args.seed != 0), ("--backend", args.backend != "joblib"),
                       ("--scheduler", args.scheduler), ("--resume", args.resume)):
         if bad:
@@ -130,7 +135,8 @@ def main(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides: dict) -> int:
+def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides: dict,
+                methods_given: list) -> int:
     """``mmcsim reproduce --robustness N``: the claims over N configurations."""
     from mmcsim.io.paths import check_output_folder
     from mmcsim.sweep.robustness import robustness_study, summarise
@@ -141,13 +147,19 @@ def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides
         raise ValueError(f"parameter '--robustness' = {n} is not allowed: must be >= 1")
     if args.seed < 0:
         raise ValueError(f"parameter '--seed' = {args.seed} is not allowed: must be >= 0")
+    methods: tuple = (0, 1, 2, 3, 4)
     if str(args.methods).replace(" ", "") != "0,1,2,3,4,5":
-        raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed with "
-                         "--robustness: the study judges the paper's claims on Methods 0-4")
+        given = tuple(methods_given)
+        if not set(methods).issubset(given):
+            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed with "
+                             "--robustness: the study judges the paper's claims on Methods "
+                             "0-4, so it needs 0,1,2,3,4 (other methods are extra cells)")
+        methods = methods + tuple(m for m in given if m not in methods)
     timing = "paper" if args.paper_timing else "short"
     model = args.model or "averaged"
     study = robustness_study(n, seed=args.seed, model=model, timing=timing,
-                             base_overrides=overrides or None, scenarios=scenarios)
+                             base_overrides=overrides or None, scenarios=scenarios,
+                             methods=methods)
     out = check_output_folder(args.out)
     t0 = time.perf_counter()
     res = run_sweep(study, out, backend=args.backend, n_jobs=args.jobs,

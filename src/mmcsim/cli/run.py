@@ -80,9 +80,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default=DEFAULT_CASE,
                    help=f"built-in scenario (mmcsim list) or a .toml file (default "
                         f"{DEFAULT_CASE})")
-    p.add_argument("--method", type=int, choices=range(6), default=None,
+    p.add_argument("--method", default=None, metavar="METHOD",
                    help="AC additive current reference method: 0-4 the paper's, 5 the joint "
-                        "allocation (default 4 or the file's)")
+                        "allocation, or the import path package.module:function of your own "
+                        "(default 4 or the file's; mmcsim list methods)")
     p.add_argument("--model", choices=("averaged", "submodule"), default=None,
                    help="arm model (default: averaged, or the file's)")
     p.add_argument("--timing", choices=("short", "paper"), default=None,
@@ -97,7 +98,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="keep only these signals in result.nc, e.g. u_g,i_s,E_ul_f,U0dc (the "
                         "signals of the metrics are always kept)")
     p.add_argument("--out", default=None,
-                   help="output folder (default out/<scenario>-m<method>-<model>); an "
+                   help="output folder (default out/<scenario>-m<method>-<model>, the "
+                        "function's name for your own method); an "
                         "existing non-empty folder needs --force")
     p.add_argument("--force", action="store_true",
                    help="write into an existing non-empty output folder (replaces its mmcsim "
@@ -174,7 +176,9 @@ def resolve(args: argparse.Namespace) -> tuple[ScenarioFile, tuple[str, ...] | N
 
 
 def default_out(sc: Scenario) -> Path:
-    """``out/<name>-m<method>-<model>``, the name made a safe file-name component.
+    """``out/<name>-<method label>-<model>``, the name made a safe file-name component.
+
+    The method label is ``m4`` for a built-in, the function's name for any other.
 
     Parameters
     ----------
@@ -187,8 +191,10 @@ def default_out(sc: Scenario) -> Path:
     """
     from mmcsim.io.paths import inside, name_component
 
-    return inside(Path("out"), name_component(f"{sc.name}-m{sc.control.method}-"
-                                              f"{sc.sim.model}"))
+    from mmcsim.methods import resolve_method
+
+    label = resolve_method(sc.control.method).label
+    return inside(Path("out"), name_component(f"{sc.name}-{label}-{sc.sim.model}"))
 
 
 def stale_outputs(folder: Path) -> list[Path]:

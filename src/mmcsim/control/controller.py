@@ -91,6 +91,7 @@ from mmcsim.control.sequence import (
     seq_step,
 )
 from mmcsim.faults.schedule import frt_current_at
+from mmcsim.methods import method_spec, resolve_method
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import SteadyState
 from mmcsim.records import Record, Var
@@ -98,35 +99,19 @@ from mmcsim.refcalc.conditioning import U_MIN_PU, grid_current_reference
 from mmcsim.refcalc.limiter import (
     HEAD_OUT_SIZE,
     LIM_PAR_SIZE,
-    REF_OUT_SIZE,
     RULES,
-    UND_HOLD_FRAC,
     ac_headroom,
     arm_mean_energies,
-    damping_lambda,
     headroom_params,
-    limited_reference_core,
     rated_arm_rms_current,
 )
-from mmcsim.refcalc.method5 import (
-    EPS_DEFAULT,
-    O5_SIGMA_MIN,
-    O5_U0,
-    O5_UNDELIVERED,
-    OUT5_SIZE,
-    SCALE5_SIZE,
-    WORK5_SIZE,
-    method5_core_prox,
-    method5_scale,
-    proximal_weight,
-)
+from mmcsim.refcalc.method5 import EPS_DEFAULT
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.udiff0 import KI_PAPER, KP_PAPER, udiff0_bound, udiff0_estimate
-from mmcsim.refcalc.vertical import OUT_SIZE, RCOND, _mag, _reference_core, undelivered_power
+from mmcsim.refcalc.vertical import RCOND, _mag
 
 _SQ2 = math.sqrt(2.0)
 _INV_SQ3 = 1.0 / math.sqrt(3.0)
-_C120 = -0.5
 _S120 = math.sqrt(3.0) / 2.0
 
 
@@ -156,14 +141,13 @@ def _blk(name: str, size: int, description: str, rows: int = 0) -> Var:
 
 CONTROLLER_PARAMS = Record("controller parameters", [
     Var("T_s", "s", "sampling period"),
-    Var("method", "", "AC additive current reference method", dtype="i8"),
     Var("P_ref", "W", "active power set-point"),
     Var("Q_ref", "var", "reactive power set-point (> 0 capacitive)"),
     Var("i_lim", "A", "grid current magnitude limit (RMS)"),
-    Var("I_max", "A", "limit of the AC additive current references (RMS per phase)"),
+    Var("I_max", "A", "fixed limit of the AC additive current references (RMS per phase)"),
     Var("U_dc", "V", "DC voltage"),
-    Var("Z_arm_re", "ohm", "arm resistance used by Method 4"),
-    Var("Z_arm_im", "ohm", "arm reactance omega L_arm used by Method 4"),
+    Var("Z_arm_re", "ohm", "nominal arm resistance (the methods' Z_arm)"),
+    Var("Z_arm_im", "ohm", "nominal arm reactance omega L_arm"),
     Var("R_a", "ohm", "arm resistance incl. the inserted on-state resistances"),
     Var("E_t_ref", "J", "total energy reference (6 E_arm,n)"),
     Var("U0_margin", "V", "margin of the U_diff^0DC bound"),
@@ -181,18 +165,16 @@ CONTROLLER_PARAMS = Record("controller parameters", [
     Var("I_base", "A", "rated RMS current (scale of the FRT set-points)"),
     Var("U_min", "V", "floor of |U_g+| in the current references"),
     Var("refcalc_every", "", "samples between AC reference updates", dtype="i8"),
-    Var("m5_scale", "", "Method 5 scales [I_ref (A), U_ref (V), S_ref (W), eps]",
-        (SCALE5_SIZE,)),
-    Var("P_und_floor", "W", "floor of the undelivered power that counts as limited "
-        "(Method 5)"),
-    Var("m5_rho", "", "Method 5 proximal weight (scaled units; 0: none)"),
-    Var("lim_mode", "", "AC current limiter: 0 fixed limit, scale (the library kernel); "
-        "1 headroom; 2 fixed limit, another rule", dtype="i8"),
-    Var("lim_rule", "", "rule of the limited reference (refcalc.limiter.RULES)", dtype="i8"),
-    Var("lim_lambda", "W/A", "damping of the damp rule (refcalc.limiter.damping_lambda)"),
+    Var("lim_headroom", "", "allowed AC additive current: 1 from the arm headroom "
+        "(refcalc.limiter.ac_headroom), 0 the fixed limit I_max", dtype="i8"),
     Var("lim_par", "", "parameters of refcalc.limiter.ac_headroom (headroom_params)",
         (LIM_PAR_SIZE,)),
-    Var("rcond", "1", "rank tolerance of the reference solution"),
+    Var("m_sets_u0", "", "1: the reference method sets U_diff^0DC (no U_diff^0DC loop)",
+        dtype="i8"),
+    Var("m_sets_idc", "", "1: the reference method sets the DC additive currents",
+        dtype="i8"),
+    Var("m_sets_uz", "", "1: the reference method adds a zero-sequence U_z to u_diff*",
+        dtype="i8"),
     _blk("seq", SEQ_PAR_SIZE, "DSOGI sequence extraction (mmcsim.control.sequence)"),
     _blk("pll", PLL_PAR_SIZE, "SRF-PLL (mmcsim.control.pll)"),
     _blk("cc", _PIR1_PSIZE, "grid current PI + resonant at omega (mmcsim.control.resonant)"),
@@ -229,39 +211,17 @@ CONTROLLER_STATE = Record("controller state", [
     Var("outer_count", "", "sample counter of the outer (reference) rate", dtype="i8"),
     Var("t_U0_sat", "s", "cumulative time U_diff^0DC sits at its bound"),
     Var("t_limited", "s", "cumulative time the AC references are limited"),
-    Var("refcalc", "", "reference kernel output, held between outer-rate updates "
-        "(mmcsim.refcalc.vertical.OUT_SIZE layout)", (OUT_SIZE,), dims=("refcalc_i",)),
-    # scratch of the step: no value is kept from one sample to the next
-    Var("seq_out", "", "scratch: phasor output of a sequence extraction", (SEQ_OUT_SIZE,)),
-    Var("rc_M", "", "scratch: method matrix", (3, 4)),
-    Var("rc_A", "", "scratch: QR factors", (4, 4)),
-    Var("rc_v", "", "scratch: Householder vectors", (3, 4)),
-    Var("rc_w", "", "scratch: vectors of the reference solution", (7, 4)),
-    Var("m5_out", "", "scratch: Method 5 kernel output (mmcsim.refcalc.method5 layout)",
-        (OUT5_SIZE,)),
-    Var("m5_mat", "", "scratch: Method 5 kernel matrix", (3, 3)),
-    Var("m5_work", "", "scratch: Method 5 kernel work vector", (WORK5_SIZE,)),
-    Var("m5_xprev", "", "scratch: Method 5 allocation of the last update (proximal centre: "
-        "I_sum+ re, im, I_sum- re, im in A, U_diff^0DC in V)", (5,)),
     Var("lim_head", "", "refcalc.limiter.ac_headroom output of the last update (I_max[3] in A, "
         "binding constraints[3], margins)", (HEAD_OUT_SIZE,)),
-    Var("lim_ref", "", "limited reference output of the last update (vertical layout, scale, "
-        "delivered fraction)", (REF_OUT_SIZE,)),
+    # scratch of the step: no value is kept from one sample to the next
+    Var("seq_out", "", "scratch: phasor output of a sequence extraction", (SEQ_OUT_SIZE,)),
     Var("lim_Ebar", "J", "scratch: mean arm energies from the filtered energies", (6,)),
-    Var("lim_M", "", "scratch: method matrix of the limiter", (3, 4)),
-    Var("lim_A", "", "scratch: QR factors of the limiter", (4, 4)),
-    Var("lim_v", "", "scratch: Householder vectors of the limiter", (3, 4)),
-    Var("lim_w", "", "scratch: vectors of the limited solution", (8, 4)),
-], doc="state of the paper's controller (written by controller_step)")
+], doc="state of the paper's controller (written by controller_step; the reference method's "
+   "own state, input and output are records of mmcsim.methods)")
 
-#: AC additive current reference methods: the paper's 0-4 and the joint allocation 5
-#: (:mod:`mmcsim.refcalc.method5`, not in the paper).
+#: The built-in AC additive current reference methods: the paper's 0-4 and the joint
+#: allocation 5 (:mod:`mmcsim.methods`; any other method is selected by its import path).
 METHODS = (0, 1, 2, 3, 4, 5)
-#: Method 5's undelivered vertical power counts as "limited" (the vertical integrators hold)
-#: above the limiter's fraction of the request ``||P_ref||`` (the rule of Methods 0-4,
-#: :data:`mmcsim.refcalc.limiter.UND_HOLD_FRAC`) plus :data:`P_UND_FLOOR_PU` of the rated power.
-P_UND_REL = UND_HOLD_FRAC
-P_UND_FLOOR_PU = 1e-4
 
 
 @dataclass(frozen=True)
@@ -270,10 +230,12 @@ class ControlConfig:
 
     Parameters
     ----------
-    method : int
-        AC additive current reference method: 0..4 (the paper's), 5 (joint allocation of
-        I_sum+, I_sum- and U_diff^0DC, :mod:`mmcsim.refcalc.method5`; U_diff^0DC then comes
-        from the allocation, not from the PI).
+    method : int or str
+        AC additive current reference method (:mod:`mmcsim.methods`): 0..4 (the paper's), 5
+        (joint allocation of I_sum+, I_sum- and U_diff^0DC; U_diff^0DC then comes from the
+        allocation, not from the PI), or the import path ``"package.module:function"`` of any
+        other method. A :class:`~mmcsim.methods.ReferenceMethod` or a kernel function is
+        accepted too and stored as its import path.
     T_s : float
         Sampling period in s.
     f_cc : float
@@ -381,7 +343,7 @@ class ControlConfig:
         as singular (``docs/reproduction.md``).
     """
 
-    method: int = 4
+    method: int | str = 4
     T_s: float = 100e-6
     f_cc: float = 200.0
     tau_res: float = 0.01
@@ -427,9 +389,7 @@ class ControlConfig:
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v >= 0, name, v, "a finite number >= 0")
-        _check(isinstance(self.method, int) and not isinstance(self.method, bool)
-               and self.method in METHODS, "method", self.method,
-               "an integer 0, 1, 2, 3, 4 (the paper's methods) or 5 (joint allocation)")
+        object.__setattr__(self, "method", method_spec(self.method))
         _check(isinstance(self.method5_eps, (int, float)) and 1e-16 <= self.method5_eps <= 1.0,
                "method5_eps", self.method5_eps, "a number in [1e-16, 1]")
         _check(self.method5_rho == "auto" or (
@@ -487,8 +447,9 @@ def controller_params(
     rec = CONTROLLER_PARAMS.zeros()
     p = rec[0]
     vsm_nom = params.U_dc / params.N
+    sets = resolve_method(cc.method).sets
     scalars = {
-        "T_s": T, "method": cc.method, "P_ref": op.P * params.S_n, "Q_ref": op.Q * params.S_n,
+        "T_s": T, "P_ref": op.P * params.S_n, "Q_ref": op.Q * params.S_n,
         "i_lim": cc.i_lim * params.I_base, "I_max": cc.I_sum_max * params.I_base,
         "U_dc": params.U_dc, "Z_arm_re": params.Z_arm.real, "Z_arm_im": params.Z_arm.imag,
         "R_a": Ra, "E_t_ref": 6.0 * params.E_arm_nom,
@@ -502,20 +463,13 @@ def controller_params(
         "vertical_on": 1 if cc.vertical_control else 0, "protection": 1 if cc.protection else 0,
         "I_base": params.I_base, "U_min": U_MIN_PU * params.U_base,
         "refcalc_every": cc.refcalc_every,
-        # the rank tolerance only changes the pseudoinverse methods; the 3x3 methods keep the
-        # library's tolerance so that their singularities stay what the paper describes
-        "rcond": cc.pinv_rcond if cc.method in (1, 3) else RCOND,
-        "P_und_floor": P_UND_FLOOR_PU * params.S_n,
+        "lim_headroom": 1 if cc.limiter == "headroom" else 0,
+        "m_sets_u0": 1 if "U0" in sets else 0, "m_sets_idc": 1 if "I_dc" in sets else 0,
+        "m_sets_uz": 1 if "U_z" in sets else 0,
     }
     for name, value in scalars.items():
         p[name] = value
-    # AC additive current limiter (issue 14, docs/transients.md)
-    rule = cc.limit_rule
-    if rule == "auto":
-        rule = "scale" if cc.limiter == "fixed" else "damp"
-    p["lim_mode"] = 1 if cc.limiter == "headroom" else (0 if rule == "scale" else 2)
-    p["lim_rule"] = RULES[rule]
-    p["lim_lambda"] = damping_lambda(design_energy_pi(cc.f_E_vertical)[0], params.U_dc, w)
+    # the allowed AC additive current of each phase from the arm headroom (docs/transients.md)
     p["lim_par"][...] = headroom_params(
         params.U_dc, params.C_arm, w, params.Z_arm,
         cc.arm_overload * rated_arm_rms_current(params.S_n, params.U_dc, params.I_base),
@@ -523,12 +477,6 @@ def controller_params(
         params.E_arm_nom * (cc.v_arm_min + cc.limit_energy_margin) ** 2,
         params.E_arm_nom * (cc.v_sm_max - cc.limit_energy_margin) ** 2,
         cc.limit_volt_margin * vsm_nom, params.E_arm_nom)
-    p["m5_scale"][...] = method5_scale(params.S_n, params.U_n, params.U_dc, params.z_s_pu,
-                                       params.z_arm_pu, cc.I_sum_max, op.P, op.Q,
-                                       cc.method5_eps)
-    p["m5_rho"] = (proximal_weight(op.P * params.S_n / (3.0 * params.U_dc), p["m5_scale"],
-                                   cc.f_cc, T * cc.refcalc_every)
-                   if cc.method5_rho == "auto" else float(cc.method5_rho))
     p["seq"][...] = seq_params(T, params.f_n)
     kp_pll, ki_pll = design_pll_pi(cc.f_pll)
     p["pll"][...] = pll_params(T, kp_pll, ki_pll, params.U_base, params.f_n)
@@ -642,7 +590,7 @@ def _seq_phasors(state, par, xa, xb, xc, cos_theta, sin_theta, out):
 
 
 @njit(cache=True, _nrt=False)
-def controller_step(cs, cp, frt, meas, t, out):
+def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_out):
     """One sampling period of the controller (see the module docstring for the flow).
 
     Parameters
@@ -659,11 +607,17 @@ def controller_step(cs, cp, frt, meas, t, out):
         Time of this sample in s.
     out : record
         Output (:data:`mmcsim.control.signals.CONTROL_OUTPUT`): arm references, trip flag,
-        trip cause and the recorded signals ``out.sig``.
+        trip cause, method error flag and the recorded signals ``out.sig``.
+    method : first-class function
+        The reference method's kernel (:data:`mmcsim.methods.interface.FUNCTION_TYPE`).
+    m_in, m_out : record
+        Its input (:data:`~mmcsim.methods.METHOD_INPUT`, written here at every update) and
+        output (:data:`~mmcsim.methods.METHOD_OUTPUT`, held between updates).
+    m_par, m_state : ndarray
+        Its constants and its persistent state.
     """
     sig = out.sig
     T = cp.T_s
-    method = cp.method
     U_dc = cp.U_dc
     Z_arm = complex(cp.Z_arm_re, cp.Z_arm_im)
     N = cp.N
@@ -743,8 +697,7 @@ def controller_step(cs, cp, frt, meas, t, out):
     I_dc[1] = (P_ph[1] + P_t / 3.0 + dP1) / U_dc
     I_dc[2] = (P_ph[2] + P_t / 3.0 + dP2) / U_dc
 
-    # ---- 6./7. U_diff^0DC and the AC additive current references (outer rate)
-    rc = cs.refcalc  # held between outer-rate updates
+    # ---- 6./7. the reference method and U_diff^0DC (outer rate)
     cnt = cs.outer_count
     cs.outer_count = (cnt + 1) % cp.refcalc_every
     if cnt == 0:
@@ -756,48 +709,50 @@ def controller_step(cs, cp, frt, meas, t, out):
         # the allowed AC additive current of each phase (refcalc.limiter, docs/transients.md):
         # the headroom the grid current, the DC additive currents and U_diff^0DC leave
         hd = cs.lim_head
-        if cp.lim_mode == 1:
+        if cp.lim_headroom == 1:
             arm_mean_energies(Et_f, Eab_f, Eac_f, Eul_f, cs.lim_Ebar)
             ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.u0, cs.lim_Ebar, cp.lim_par, hd)
         else:
             for k in range(3):
                 hd[k] = cp.I_max
                 hd[3 + k] = 0.0
-        if method == 5:
-            # one joint allocation of I_sum+, I_sum- and U_diff^0DC (no separate U0 loop)
-            u0 = _method5(cs, cp, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, rc)
+        _method_input(m_in, m_out, cs, cp, meas, Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n,
+                      Z_arm, P_ul, P_t, P_ab, P_ac, I_dc, omega, t)
+        method(m_in, m_par, m_state, m_out)
+        if not _outputs_finite(m_out, cp):
+            out.error = 1.0
+        if cp.m_sets_u0 == 1:
+            u0 = m_out.U0  # within the bound (a value inside it passes unchanged)
+            if u0 > cs.U0max:
+                u0 = cs.U0max
+            elif u0 < -cs.U0max:
+                u0 = -cs.U0max
+        elif cp.U0_mode == 0:
+            u0 = pi_step_lim(cs.pi_u0, cp.pi_u0, udiff0_estimate(P_ul, I_dc, cp.I_dc_min),
+                             -cs.U0max, cs.U0max)
         else:
-            _limited_references(cs, cp, method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm,
-                                P_ul, I_dc, rc)
-        if method == 0:
-            u0 = 0.0
-        elif method != 5:
-            if cp.U0_mode == 0:
-                e0 = udiff0_estimate(P_ul, I_dc, cp.I_dc_min)
-            else:
-                # undelivered vertical power of the AC solution, recomputed from the identity
-                e0 = _undelivered_estimate(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm,
-                                           P_ul, I_dc, cs.u0, rc, cp.I_dc_min, cs.seq_out)
-            u0 = pi_step_lim(cs.pi_u0, cp.pi_u0, e0, -cs.U0max, cs.U0max)
+            # the vertical power the method's AC currents leave undelivered
+            u0 = pi_step_lim(cs.pi_u0, cp.pi_u0,
+                             udiff0_estimate(m_out.P_und, I_dc, cp.I_dc_min), -cs.U0max,
+                             cs.U0max)
         cs.u0 = u0
-        if method == 5:
-            # Method 5 holds the vertical integrators when it delivers less than half of the
-            # request, the limiter's rule (a bound that is active while the power is delivered
-            # does not stop them)
-            req = math.sqrt(P_ul[0] ** 2 + P_ul[1] ** 2 + P_ul[2] ** 2)
-            und_tol = P_UND_REL * req + cp.P_und_floor
-            cs.lim_prev = 1.0 if cs.m5_out[O5_UNDELIVERED] > und_tol else 0.0
-        else:
-            cs.lim_prev = rc[4]
+        cs.lim_prev = m_out.hold
     U0max = cs.U0max
     u0 = cs.u0
     # cumulative times at the controller rate, so the metrics do not depend on the recording
     if U0max > 0.0 and abs(u0) >= 0.99 * U0max:
         cs.t_U0_sat += T
-    if rc[4] > 0.5:
+    if m_out.limited > 0.5:
         cs.t_limited += T
-    Isum_p = complex(rc[0], rc[1])
-    Isum_n = complex(rc[2], rc[3])
+    Isum_p = m_out.Isum_p
+    Isum_n = m_out.Isum_n
+    if cp.m_sets_idc == 1:
+        for k in range(3):
+            I_dc[k] = m_out.I_dc[k]
+    if cp.m_sets_uz == 1:
+        uz = _SQ2 * (m_out.U_z * ej).real  # the same in every phase
+        for k in range(3):
+            ud[k] += uz
 
     # ---- 8. additive current control
     isum_ref = sig.i_sum_ref
@@ -866,76 +821,70 @@ def controller_step(cs, cp, frt, meas, t, out):
     sig.I_sum_neg_re, sig.I_sum_neg_im = Isum_n.real, Isum_n.imag
     sig.U0dc = u0
     sig.U0dc_max = U0max
-    sig.refcalc_limited = rc[4]
-    sig.refcalc_sigma_min = rc[5]
-    sig.refcalc_undelivered = rc[6]
-    sig.refcalc_singular = rc[7]
+    sig.refcalc_limited = m_out.limited
+    sig.refcalc_sigma_min = m_out.sigma_min
+    sig.refcalc_undelivered = m_out.undelivered
+    sig.refcalc_singular = m_out.singular
     sig.om_timer = tmr
     sig.U0_saturated_time = cs.t_U0_sat
     sig.refcalc_limited_time = cs.t_limited
     for k in range(3):
         sig.I_max[k] = cs.lim_head[k]
         sig.lim_bind[k] = cs.lim_head[3 + k]
-    sig.lim_scale = cs.lim_ref[8]
-    sig.lim_delivered = cs.lim_ref[9]
+    sig.lim_scale = m_out.scale
+    sig.lim_delivered = m_out.delivered
 
 
-@njit(cache=True, _nrt=False)
-def _limited_references(cs, cp, method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc,
-                        rc):
-    """AC additive current references of Methods 0-4 inside the per-phase limits ``lim_head``.
-
-    Mode 0 (fixed limit, scale): the library kernel as before issue 14, bit for bit; modes 1
-    and 2: :func:`mmcsim.refcalc.limiter.limited_reference_core` with the configured rule.
-    Fills ``rc`` (layout of :func:`mmcsim.refcalc.vertical.ac_additive_reference`).
-    """
-    ro = cs.lim_ref
-    if cp.lim_mode == 0:
-        w = cs.rc_w
-        _reference_core(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, cs.u0,
-                        cp.I_max, rc, cs.rc_M, cs.rc_A, cs.rc_v, w[0], w[1], w[2], w[3], w[4],
-                        w[5], w[6], cp.rcond)
-        ro[8] = 1.0
-        ro[9] = 1.0
-        return
-    w = cs.lim_w
-    limited_reference_core(method, cp.lim_rule, cp.lim_lambda, Ug_p, Ug_n, Ud_p, Ud_n, Is_p,
-                           Is_n, Z_arm, P_ul, I_dc, cs.u0, cs.lim_head[0:3], cp.rcond, ro,
-                           cs.lim_M, cs.lim_A, cs.lim_v, w[0], w[1], w[2], w[3], w[4], w[5],
-                           w[6], w[7])
-    for i in range(OUT_SIZE):
-        rc[i] = ro[i]
-
-
-@njit(cache=True, _nrt=False)
-def _method5(cs, cp, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, rc):
-    """Method 5 at this sample, returning U_diff^0DC (within the present bound ``cs.U0max``).
-
-    Fills ``rc`` in the layout of the Methods 0-4 kernel.
-    """
-    o = cs.m5_out
-    xp = cs.m5_xprev
-    for i in range(4):
-        xp[i] = rc[i]
-    xp[4] = cs.u0
-    method5_core_prox(Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, cs.lim_head[0:3],
-                      cs.U0max, cp.m5_scale, o, cs.m5_mat, cs.m5_work, xp, cp.m5_rho)
-    for i in range(OUT_SIZE):
-        rc[i] = o[i]
-    req = math.sqrt(P_ul[0] ** 2 + P_ul[1] ** 2 + P_ul[2] ** 2)
-    cs.lim_ref[8] = 1.0
-    cs.lim_ref[9] = 1.0 - o[O5_UNDELIVERED] / req if req > 0.0 else 1.0
-    # sigma_min in V (W per A of AC additive current, as for Methods 0-4): the scaled value
-    # times S_ref / I_ref
-    rc[5] = o[O5_SIGMA_MIN] * cp.m5_scale[2] / cp.m5_scale[0]
-    return o[O5_U0]
+@njit(cache=True, inline="always", _nrt=False)
+def _method_input(m_in, m_out, cs, cp, meas, Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n, Z_arm,
+                  P_ul, P_t, P_ab, P_ac, I_dc, omega, t):
+    """Write the reference method's input record for this update (mmcsim.methods)."""
+    m_in.Ug_p = Ug_p
+    m_in.Ug_n = Ug_n
+    m_in.Ud_p = Ud_p
+    m_in.Ud_n = Ud_n
+    m_in.Ud_0 = Ud_0
+    m_in.Is_p = Is_p
+    m_in.Is_n = Is_n
+    m_in.Z_arm = Z_arm
+    for k in range(3):
+        m_in.P_ul[k] = P_ul[k]
+        m_in.I_dc[k] = I_dc[k]
+        m_in.I_max[k] = cs.lim_head[k]
+    m_in.P_t = P_t
+    m_in.P_ab = P_ab
+    m_in.P_ac = P_ac
+    m_in.U0_max = cs.U0max
+    m_in.U0 = cs.u0
+    m_in.Isum_p_prev = m_out.Isum_p
+    m_in.Isum_n_prev = m_out.Isum_n
+    for j in range(6):
+        m_in.v_sum[j] = meas.v_sum[j]
+    m_in.U_dc = cp.U_dc
+    m_in.omega = omega
+    m_in.T = cp.T_s * cp.refcalc_every
+    m_in.t = t
 
 
-@njit(cache=True, _nrt=False)
-def _undelivered_estimate(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0,
-                          rc, I_dc_min, scratch):
-    # vertical power the AC currents do not deliver, per phase, from the refcalc identity
-    und = scratch[0:3]
-    undelivered_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm,
-                      complex(rc[0], rc[1]), complex(rc[2], rc[3]), P_ul, I_dc, u0, und)
-    return udiff0_estimate(und, I_dc, I_dc_min)
+@njit(cache=True, inline="always", _nrt=False)
+def _finite(x):
+    return x - x == 0.0
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _outputs_finite(o, cp):
+    """True when every output of the method that the controller reads is finite."""
+    ok = (_finite(o.Isum_p.real) and _finite(o.Isum_p.imag) and _finite(o.Isum_n.real)
+          and _finite(o.Isum_n.imag) and _finite(o.undelivered) and _finite(o.sigma_min)
+          and _finite(o.limited) and _finite(o.hold) and _finite(o.singular)
+          and _finite(o.scale) and _finite(o.delivered))
+    for k in range(3):
+        ok = ok and _finite(o.P_und[k])
+    if cp.m_sets_u0 == 1:
+        ok = ok and _finite(o.U0)
+    if cp.m_sets_idc == 1:
+        for k in range(3):
+            ok = ok and _finite(o.I_dc[k])
+    if cp.m_sets_uz == 1:
+        ok = ok and _finite(o.U_z.real) and _finite(o.U_z.imag)
+    return ok

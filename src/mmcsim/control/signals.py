@@ -79,5 +79,7 @@ CONTROL_OUTPUT = Record("control output", [
     Var("u_ref", "V", "arm voltage reference", (6,), rate="control"),
     Var("trip", "1", "trip request (1 = trip the converter)", rate="control"),
     Var("cause", "", "trip cause code (TRIP_CAUSES)", rate="control"),
+    Var("error", "1", "1 = the reference method returned a non-finite output (the run stops "
+        "with an error, not a trip)", rate="control"),
     Var("sig", record=CONTROLLER_SIGNALS, rate="control"),
 ], doc="what a controller step writes; the engine holds it (ZOH, optional delay)")

@@ -184,3 +184,19 @@ def set_config(ds: xr.Dataset, config: Mapping[str, Any]) -> None:
     for key in _LEGACY_CONFIG_ATTRS:
         ds.attrs.pop(key, None)
     ds.attrs[CONFIG_ATTR] = json.dumps(dict(config), default=str)
+
+
+def method_title(spec) -> str:
+    """How a stored method spec reads in a title or legend: ``Method 4``, or the import path.
+
+    Parameters
+    ----------
+    spec : int or str
+        ``control.method`` of a configuration (:mod:`mmcsim.methods`).
+
+    Returns
+    -------
+    str
+    """
+    text = str(spec)
+    return f"Method {text}" if text.isdigit() else text

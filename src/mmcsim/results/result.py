@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from mmcsim import plots
-from mmcsim.io.dataset import config_of, fault_window, params_of
+from mmcsim.io.dataset import config_of, fault_window, method_title, params_of
 from mmcsim.io.netcdf import load_result, save_result
 from mmcsim.io.signals import select_channels, signal_description, signal_unit
 from mmcsim.results.metrics import run_metrics
@@ -238,7 +238,7 @@ class Result:
         name = cfg.get("name", self._ds.attrs.get("scenario", "run"))
         method = cfg.get("control", {}).get("method", "?")
         model = cfg.get("sim", {}).get("model", "?")
-        head = f"{name} (Method {method}, {model}, {self.stop_time:.3g} s simulated)"
+        head = f"{name} ({method_title(method)}, {model}, {self.stop_time:.3g} s simulated)"
         if self.tripped:
             state = f"TRIPPED at {self.stop_time:.3f} s: {self.trip_cause}"
         else:

@@ -5,11 +5,13 @@
   integrate);
 - :mod:`mmcsim.sim.signals` -- the signal table of a run;
 - :mod:`mmcsim.sim.dataset` -- the record array as a result dataset;
-- :mod:`mmcsim.sim.simulate` -- :func:`simulate`, the closed-loop entry point.
+- :mod:`mmcsim.sim.simulate` -- :func:`simulate`, the closed-loop entry point, and
+  :func:`check_method` (a reference method compiled and probed before any run).
 """
 
-from mmcsim.sim.engine import SimConfig, SimulationError, run_engine
+from mmcsim.sim.engine import MethodFailure, SimConfig, SimulationError, run_engine
 from mmcsim.sim.signals import SIGNALS
-from mmcsim.sim.simulate import simulate
+from mmcsim.sim.simulate import check_method, simulate
 
-__all__ = ["SIGNALS", "SimConfig", "SimulationError", "run_engine", "simulate"]
+__all__ = ["SIGNALS", "MethodFailure", "SimConfig", "SimulationError", "check_method",
+           "run_engine", "simulate"]

@@ -17,12 +17,21 @@ import numpy as np
 from mmcsim import __version__
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
+from mmcsim.methods.compiled import describe_record, nonfinite_outputs
 from mmcsim.plant.arms import MODELS
 from mmcsim.plant.model import Plant, build_plant
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.records import set_fields
-from mmcsim.sim.kernel import BOUND_VIOLATED, LOOP_CONFIG, LOOP_STATE, STATUS, TRIPPED, run_loop
+from mmcsim.sim.kernel import (
+    BOUND_VIOLATED,
+    LOOP_CONFIG,
+    LOOP_STATE,
+    METHOD_FAILED,
+    STATUS,
+    TRIPPED,
+    run_loop,
+)
 from mmcsim.sim.signals import RECORD_ROW
 
 
@@ -132,6 +141,10 @@ class SimulationError(RuntimeError):
     """A numerical blow-up or a state outside physical bounds stopped the run."""
 
 
+class MethodFailure(SimulationError):
+    """The reference method returned a non-finite output during the run."""
+
+
 def run_engine(
     params: MMCParams,
     cfg: SimConfig,
@@ -224,6 +237,12 @@ def run_engine(
         out.attrs["bound_violation"] = msg
         if raise_on_bound:
             raise SimulationError(msg)
+    if code == METHOD_FAILED:
+        name = getattr(getattr(ctrl.method, "method", None), "name", "?")
+        bad = nonfinite_outputs(ctrl.m_out[0], getattr(ctrl.method.method, "sets", ()))
+        raise MethodFailure(
+            f"reference method {name!r} returned a non-finite {', '.join(bad) or 'output'} "
+            f"at t = {last[0]:.6f} s; its inputs: {describe_record(ctrl.m_in[0], 40)}")
     return out
 
 

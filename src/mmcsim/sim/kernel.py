@@ -47,8 +47,10 @@ from mmcsim.records import Record, Var
 COMPLETED = 0
 TRIPPED = 2
 BOUND_VIOLATED = 3
+METHOD_FAILED = 4
 STATUS = {COMPLETED: "completed", TRIPPED: "tripped",
-          BOUND_VIOLATED: "numerical or physical bound violated"}
+          BOUND_VIOLATED: "numerical or physical bound violated",
+          METHOD_FAILED: "reference method returned a non-finite output"}
 
 LOOP_CONFIG = Record("loop configuration", [
     Var("n_steps", "", "plant steps of the whole run", dtype="i8"),
@@ -66,7 +68,8 @@ LOOP_CONFIG = Record("loop configuration", [
 LOOP_STATE = Record("loop state", [
     Var("step", "", "next plant step to run", dtype="i8"),
     Var("ir", "", "next record row to write", dtype="i8"),
-    Var("code", "", "status: 0 completed/running, 2 tripped, 3 bound violated", dtype="i8"),
+    Var("code", "", "status: 0 completed/running, 2 tripped, 3 bound violated, 4 reference "
+        "method failed", dtype="i8"),
     Var("cause", "", "trip cause code of the controller", dtype="i8"),
     Var("started", "", "1 once the controller has run (the ZOH holds a value)", dtype="i8"),
     Var("t_stop", "s", "time at which the run stopped"),
@@ -115,7 +118,9 @@ def _sample_and_control(ls, plant, ctrl, t, ug, delay):
     else:
         ls.held = ls.pending
         ls.pending = ls.out
-    if ls.out.trip > 0.5:
+    if ls.out.error > 0.5:
+        ls.code = METHOD_FAILED
+    elif ls.out.trip > 0.5:
         ls.code = TRIPPED
         ls.cause = int(ls.out.cause)
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 from mmcsim.control.controller import ControlConfig
 from mmcsim.control.interface import paper_controller
 from mmcsim.faults.schedule import GridSchedule
+from mmcsim.methods import ReferenceMethod, resolve_method
 from mmcsim.plant.model import build_plant
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
@@ -82,3 +83,39 @@ def simulate(
         **(config or {}),
     }
     return Result(to_dataset(out, params.N, resolved, attrs))
+
+
+def check_method(method, params: MMCParams | None = None, op: OperatingPoint | None = None,
+                 control: ControlConfig | None = None) -> ReferenceMethod:
+    """Resolve, compile and probe a reference method before any run.
+
+    The controller of the operating point's steady state is built with the method, which
+    compiles the method (or loads it from the cache) and calls it twice at that point
+    (:func:`mmcsim.control.interface.probe_method`).
+
+    Parameters
+    ----------
+    method : int, str, ReferenceMethod or callable
+        The method (:mod:`mmcsim.methods`).
+    params : MMCParams, optional
+        Plant parameters (default: Table II).
+    op : OperatingPoint, optional
+        Set-points (default: the rated point).
+    control : ControlConfig, optional
+        Controller settings (default: the defaults); its method is replaced by ``method``.
+
+    Returns
+    -------
+    ReferenceMethod
+
+    Raises
+    ------
+    ValueError
+        The spec names no method, or the method cannot be used
+        (:class:`mmcsim.methods.MethodError`).
+    """
+    params = params or MMCParams()
+    op = op or OperatingPoint()
+    control = replace(control or ControlConfig(), method=method)
+    paper_controller(params, op, control, steady_state(params, op))
+    return resolve_method(control.method)

@@ -131,7 +131,8 @@ def claim_table(rows: Iterable[Mapping], t_start: float) -> dict[str, dict]:
         claim key -> ``{"holds": bool or None (a cell missing), "cells_holding": int,
         "cells": int, "failing": [ "scenario/method", ...]}``.
     """
-    by_cell = {(str(r["scenario"]), int(r["method"])): r for r in rows}
+    by_cell = {(str(r["scenario"]), int(r["method"])): r for r in rows
+               if str(r["method"]).isdigit()}
     out = {}
     for c in CLAIMS:
         failing, n_ok, missing = [], 0, False

@@ -13,7 +13,8 @@ fault still covers the paper's latest reported trips (1-1.5 s after inception).
 
 from __future__ import annotations
 
-from mmcsim.control.controller import METHODS, ControlConfig
+from mmcsim.control.controller import ControlConfig
+from mmcsim.methods import method_spec
 from mmcsim.plant.params import TABLE_III, MMCParams
 from mmcsim.sim.engine import SimConfig
 from mmcsim.studies.scenario import FaultSpec, Scenario
@@ -56,7 +57,7 @@ def describe(name: str) -> str:
 
 def paper_scenario(
     name: str,
-    method: int = 4,
+    method: int | str = 4,
     model: str = "submodule",
     timing: str = "short",
     rec_dt: float = 1e-3,
@@ -67,9 +68,10 @@ def paper_scenario(
     ----------
     name : str
         One of :data:`PAPER_SCENARIOS`.
-    method : int
-        AC additive current reference method 0-4 (the deviation cases use 4 in the paper but
-        any method is accepted).
+    method : int or str
+        AC additive current reference method: 0-5 or the import path of any other
+        (:mod:`mmcsim.methods`; the deviation cases use 4 in the paper but any method is
+        accepted).
     model : {"submodule", "averaged"}
         Arm model (the paper used a per-submodule "accelerated" model).
     timing : {"short", "paper"}
@@ -87,9 +89,7 @@ def paper_scenario(
     if not isinstance(timing, str) or timing not in TIMINGS:
         raise ValueError(f"parameter 'timing' = {timing!r} is not allowed: must be one of "
                          f"{list(TIMINGS)}")
-    if isinstance(method, bool) or not isinstance(method, int) or method not in METHODS:
-        raise ValueError(f"parameter 'method' = {method!r} is not allowed: must be an integer "
-                         "0, 1, 2, 3, 4 (the paper's) or 5 (joint allocation)")
+    method = method_spec(method)
     if isinstance(rec_dt, bool) or not isinstance(rec_dt, (int, float)):
         raise ValueError(f"parameter 'rec_dt' = {rec_dt!r} is not allowed: must be a number "
                          "(s)")

@@ -30,9 +30,13 @@ import numpy as np
 
 from mmcsim import __version__
 from mmcsim.io._atomic import write_text_atomic
+from mmcsim.methods import method_key, method_label, method_spec
 from mmcsim.results.metrics import METRIC_COLUMNS, run_metrics
 from mmcsim.studies.outcomes import agreement
 from mmcsim.studies.paper import TIMINGS, paper_scenario
+
+#: The paper's methods: only these are compared with the paper's outcomes.
+PAPER_METHOD_NUMBERS = (0, 1, 2, 3, 4)
 
 if TYPE_CHECKING:  # pragma: no cover
     from mmcsim.studies.scenario import Scenario
@@ -48,21 +52,22 @@ TABLE_COLUMNS = (
 
 
 def run_matrix(
-    scenarios: list[str] | None = None, methods: tuple[int, ...] = (0, 1, 2, 3, 4)
-) -> list[tuple[str, int]]:
+    scenarios: list[str] | None = None, methods: tuple = (0, 1, 2, 3, 4)
+) -> list[tuple[str, int | str]]:
     """The (scenario, method) pairs of the comparison.
 
     Parameters
     ----------
     scenarios : list of str, optional
         Scenario names (default: every paper scenario but ``rated``).
-    methods : tuple of int
-        Methods; the deviation cases run Method 4 only (the paper's), and Method 5 too when it
-        is among ``methods``.
+    methods : tuple of int or str
+        Method specs (:mod:`mmcsim.methods`); the deviation cases run Method 4 (the paper's)
+        and every method among ``methods`` that is not one of the paper's 0-4 (Method 5, a
+        method of your own).
 
     Returns
     -------
-    list of (str, int)
+    list of (str, int or str)
     """
     from mmcsim.studies.paper import PAPER_SCENARIOS
 
@@ -70,7 +75,7 @@ def run_matrix(
     pairs = []
     for s in names:
         if s.endswith(("dev5", "dev10")):
-            ms = (4,) + ((5,) if 5 in methods else ())
+            ms = (4,) + tuple(m for m in methods if m not in PAPER_METHOD_NUMBERS)
         else:
             ms = tuple(methods)
         pairs.extend((s, m) for m in ms)
@@ -136,7 +141,8 @@ def _run_one(job: dict) -> dict:
            "trip_after_fault_s": m["trip_time_s"] - ts if m["tripped"] else math.nan,
            "p_ac_100Hz_pu": p100, "i_dc_50Hz_pu": i50, "wall_time_s": wall,
            **agreement(m, job["scenario"], job["method"], ts)}
-    path = inside(job["run_dir"], name_component(f"{job['scenario']}_m{job['method']}") + ".nc")
+    path = inside(job["run_dir"], name_component(f"{job['scenario']}_{method_label(job['method'])}")
+                  + ".nc")
     save_result(ds, path, compress=False)
     row["file"] = str(path)
     return row
@@ -155,7 +161,7 @@ def reproduce(
     model: str = "submodule",
     timing: str = "short",
     scenarios: list[str] | None = None,
-    methods: tuple[int, ...] = (0, 1, 2, 3, 4, 5),
+    methods: tuple = (0, 1, 2, 3, 4, 5),
     jobs: int | None = None,
     progress: bool = True,
     figures: bool = True,
@@ -175,9 +181,10 @@ def reproduce(
         Fault timing (:data:`mmcsim.studies.paper.TIMINGS`).
     scenarios : list of str, optional
         Subset of scenarios (default: all but ``rated``).
-    methods : tuple of int
-        Methods to run: the paper's 0-4 and Method 5 (an extra column, not a paper claim:
-        the paper reports nothing for it, so it does not enter the agreement count).
+    methods : tuple of int or str
+        Methods to run: the paper's 0-4, and Method 5 or any other method (an import path,
+        :mod:`mmcsim.methods`) as an extra column, not a paper claim: the paper reports
+        nothing for it, so it does not enter the agreement count.
     jobs : int, optional
         Worker processes (default: the machine's cores).
     progress : bool
@@ -207,7 +214,12 @@ def reproduce(
 
     from mmcsim.studies.budget import Estimate, check, estimate_scenario
 
+    from mmcsim.sim import check_method
+
     out = Path(out)
+    methods = tuple(method_spec(m) for m in methods)
+    for m in methods:  # compiled and probed here, before any run
+        check_method(m)
     pairs = run_matrix(scenarios, methods)
     run_dir = out / "runs"
     base_dt = 1e-3
@@ -249,7 +261,8 @@ def reproduce(
             futs = [ex.submit(_run_one, j) for j in job_list]
             for f in as_completed(futs):
                 rows.append(f.result())
-                bar.set_postfix_str(f"{rows[-1]['scenario']} M{rows[-1]['method']}")
+                bar.set_postfix_str(f"{rows[-1]['scenario']} "
+                                    f"{method_label(rows[-1]['method'])}")
                 bar.update()
     bar.close()
     order = {p: i for i, p in enumerate(pairs)}
@@ -338,9 +351,10 @@ def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: st
     for r in rows:
         if r["scenario"] not in scen:
             scen.append(r["scenario"])
-    meths = sorted({r["method"] for r in rows})
+    meths = sorted({r["method"] for r in rows}, key=method_key)
     head = "| scenario | " + " | ".join(
-        f"M{m}" + (" (not a paper claim)" if m == 5 else "") for m in meths) + " |"
+        (f"M{m}" if str(m).isdigit() else f"`{m}`")
+        + ("" if m in PAPER_METHOD_NUMBERS else " (not a paper claim)") for m in meths) + " |"
     lines += [head, "|---|" + "---|" * len(meths)]
     cell = {(r["scenario"], r["method"]): r for r in rows}
     for s in scen:

@@ -293,9 +293,9 @@ def ride_through_counts(off, runs, keys: list[str]) -> dict:
     o = off.set_index(keys)
     ride_off = o["outcome"].isin(["survives", "drifts"])
     res = {"off": (int(ride_off.sum()), int((o["outcome"] == "survives").sum()), len(o))}
-    for m, d in runs.groupby("control.method"):
+    for m, d in runs.groupby(runs["control.method"].astype(str), sort=False):
         d = d.set_index(keys).reindex(o.index)
         ride = d["outcome"].isin(["survives", "drifts"])
-        res[int(m)] = {"ride": int(ride.sum()), "clean": int((d["outcome"] == "survives").sum()),
+        res[int(m) if m.isdigit() else m] = {"ride": int(ride.sum()), "clean": int((d["outcome"] == "survives").sum()),
                        "harm": int((ride_off & ~ride).sum())}
     return res

@@ -31,7 +31,9 @@ from typing import Any
 import numpy as np
 
 from mmcsim.faults import BollenSag, internal_singular
-from mmcsim.refcalc.conditioning import controller_current, rcond_of
+from mmcsim.io.dataset import method_title
+from mmcsim.methods import method_key, resolve_method
+from mmcsim.refcalc.conditioning import controller_current
 
 OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
 _OUT_COLORS = {"survives": "#4daf4a", "drifts": "#ffbf00", "blow-up": "#984ea3",
@@ -246,8 +248,7 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
     import matplotlib.pyplot as plt
 
     base = info["base"]
-    methods = sorted(df["control.method"].unique()) if "control.method" in df else [
-        base["control"]["method"]]
+    df, methods = _methods_of(df, base)
     ratios = sorted(df["neg_ratio"].unique())
     angles = sorted(df["neg_angle_deg"].unique())
     u_pos = abs(complex(*base["fault"]["u_pos"])) if "pos_mag" not in df else float(
@@ -278,7 +279,7 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
         sel = df[df["control.method"] == m] if "control.method" in df else df
         code, delay = _fill_grid(sel, "neg_angle_deg", "neg_ratio", angles, ratios)
         mesh = _draw_outcomes(axm, TH, R, code, delay, dur)
-        rc = np.maximum(rcond_of(int(m), Ug_p, Ug_n, Is, z_s, z_arm), RCOND_FLOOR)
+        rc = np.maximum(_conditioning(m, Ug_p, Ug_n, Is, z_s, z_arm), RCOND_FLOOR)
         cmesh = axc.pcolormesh(AF, RF, np.log10(rc), cmap="viridis", vmin=RCOND_VMIN, vmax=0,
                                shading="nearest")
         trip = (code == 2).astype(float)
@@ -287,7 +288,8 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
             tt = np.concatenate([trip, trip[:, :1]], axis=1)
             TC, RC = np.meshgrid(tc, np.array(ratios))
             axc.contour(TC, RC, tt, levels=[0.5], colors="red", linewidths=1.2)
-        for ax, ttl in ((axm, f"Method {m}: outcome"), (axc, f"Method {m}: conditioning")):
+        for ax, ttl in ((axm, f"{method_title(m)}: outcome"),
+                        (axc, f"{method_title(m)}: conditioning")):
             _mark_polar(ax, pts, rmax)
             ax.set_ylim(0, rmax)
             ax.set_title(ttl, fontsize=10, pad=8)
@@ -305,6 +307,42 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def normalise_methods(df):
+    """The table with its ``control.method`` column as specs (ints for the built-ins).
+
+    A results table read back from CSV holds the column as numbers, or as text where an
+    import path shares it with numbers.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A sweep table.
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
+    if "control.method" not in df:
+        return df
+    col = df["control.method"].map(lambda v: int(str(v)) if str(v).isdigit() else str(v))
+    return df.assign(**{"control.method": col.astype(object)})
+
+
+def _methods_of(df, base: dict) -> tuple:
+    if "control.method" not in df:
+        return df, [base["control"]["method"]]
+    df = normalise_methods(df)
+    return df, sorted(df["control.method"].unique(), key=method_key)
+
+
+def _conditioning(spec, Ug_p, Ug_n, Is, z_s, z_arm) -> np.ndarray:
+    """sigma_min/sigma_max of a method over the grid, NaN where it declares none."""
+    cond = resolve_method(spec).conditioning
+    if cond is None:
+        return np.full(np.shape(Ug_p), np.nan)
+    return cond(Ug_p, Ug_n, Is, z_s, z_arm)
 
 
 def _base_sag_upos(base: dict) -> complex:
@@ -358,8 +396,7 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
     import matplotlib.pyplot as plt
 
     base = info["base"]
-    methods = sorted(df["control.method"].unique()) if "control.method" in df else [
-        base["control"]["method"]]
+    df, methods = _methods_of(df, base)
     Vs = sorted(df["fault.V"].unique())
     phases = sorted(df["fault.phase"].unique()) if "fault.phase" in df else [
         base["fault"]["phase"]]
@@ -389,7 +426,7 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
         else:
             code, delay = _fill_grid(sel.assign(_ph=phases[0]), "fault.V", "_ph", Vs, phases)
         mesh = _draw_outcomes(axm, X, Y, code, delay, dur)
-        rc = np.maximum(rcond_of(int(m), up, un, Is, z_s, z_arm), RCOND_FLOOR)
+        rc = np.maximum(_conditioning(m, up, un, Is, z_s, z_arm), RCOND_FLOOR)
         cmesh = axc.pcolormesh(_edges(vf), y_e, np.log10(rc), cmap="viridis", vmin=RCOND_VMIN,
                                vmax=0, shading="flat")
         trip = (code == 2).astype(float)
@@ -399,7 +436,8 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
                 for j in range(len(Vs)):
                     if row[j]:
                         axc.add_patch(_rect(v_e[j], i - 0.5, v_e[j + 1] - v_e[j], 1.0))
-        for ax, ttl in ((axm, f"Method {m}: outcome"), (axc, f"Method {m}: conditioning")):
+        for ax, ttl in ((axm, f"{method_title(m)}: outcome"),
+                        (axc, f"{method_title(m)}: conditioning")):
             if singular:
                 ax.plot(np.zeros(len(phases)), np.arange(len(phases)), "X", ms=9, mfc="white",
                         mec="black", zorder=5, clip_on=False)
@@ -472,7 +510,7 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
     out_dir = Path(out_dir)
     fig_dir = Path(fig_dir) if fig_dir is not None else out_dir
     info = _study_info(out_dir)
-    df = load_results(out_dir)
+    df = normalise_methods(load_results(out_dir))
     axes = list(info["axes"])
     kind = map_kind(axes)
     map_axes = {"sequence": ["neg_ratio", "neg_angle_deg"],
@@ -515,8 +553,9 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
                 written.append(vphase_figure(s, info, t, extra,
                                              fig_dir / f"map_V_phase_{t}{tag}.{fmt}"))
         meth = sub["control.method"] if "control.method" in sub else None
-        for m, s in (sub.groupby(meth) if meth is not None else [(info["base"]["control"][
-                "method"], sub)]):
+        parts = ([(info["base"]["control"]["method"], sub)] if meth is None else
+                 sorted(sub.groupby(meth, sort=False), key=lambda g: method_key(g[0])))
+        for m, s in parts:
             cnt = s["outcome"].value_counts()
             summary.append({**vals, "method": m, "runs": len(s),
                             **{o: int(cnt.get(o, 0)) for o in OUTCOMES},

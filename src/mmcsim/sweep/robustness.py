@@ -141,15 +141,15 @@ def design(n: int, seed: int = 0, parameters: Sequence[Parameter] = PARAMETERS
     return out
 
 
-def cell_label(scenario: str, method: int) -> str:
+def cell_label(scenario: str, method: int | str) -> str:
     """Label of a comparison cell, ``"<scenario>/m<method>"``.
 
     Parameters
     ----------
     scenario : str
         Scenario name.
-    method : int
-        Method.
+    method : int or str
+        Method spec (a number, or an import path for a method of your own).
 
     Returns
     -------
@@ -160,7 +160,7 @@ def cell_label(scenario: str, method: int) -> str:
 
 def robustness_study(n_configs: int = 200, seed: int = 0, model: str = "averaged",
                      timing: str = "short", base_overrides: Mapping[str, dict] | None = None,
-                     methods: tuple[int, ...] = (0, 1, 2, 3, 4),
+                     methods: tuple = (0, 1, 2, 3, 4),
                      scenarios: Sequence[str] | None = None) -> Study:
     """The study: every comparison cell under every configuration of the design.
 
@@ -176,8 +176,9 @@ def robustness_study(n_configs: int = 200, seed: int = 0, model: str = "averaged
         Fault timing of the cells.
     base_overrides : mapping, optional
         Overrides applied to every cell before the configuration's (e.g. a limiter choice).
-    methods : tuple of int
-        Methods of the comparison.
+    methods : tuple of int or str
+        Methods of the comparison: the paper's 0-4, whose cells the claims judge, and any
+        other (Method 5, an import path) as extra cells that no claim judges.
     scenarios : sequence of str, optional
         Scenarios (default: all of the comparison; fewer only for tests).
 
@@ -216,7 +217,7 @@ def _rows_by_config(table_rows: Sequence[Mapping]) -> dict[str, list[dict]]:
     for r in table_rows:
         scen, _, m = str(r["set.cell"]).partition("/m")
         row = dict(r)
-        row.update(scenario=scen, method=int(m))
+        row.update(scenario=scen, method=int(m) if m.isdigit() else m)
         out.setdefault(str(r["set.config"]), []).append(row)
     return out
 
@@ -295,7 +296,8 @@ def summarise(out_dir: str | Path, timing: str = "short", figure: bool = True) -
             "failing_configurations": ";".join(fails),
         })
     # agreement with the paper's 52 reported outcomes; the fit uses every other cell
-    cells_all = sorted({(r["scenario"], r["method"]) for rs in complete.values() for r in rs})
+    cells_all = sorted({(r["scenario"], r["method"]) for rs in complete.values() for r in rs
+                        if isinstance(r["method"], int)})
     fit_cells = set(cells_all[0::2])
     held_cells = set(cells_all[1::2])
     cfg_rows = []

@@ -1,0 +1,215 @@
+"""A method's kernel compiled for the interface, and a checked call of it from Python.
+
+The compiled loop holds a method as a first-class function of type
+:data:`~mmcsim.methods.interface.FUNCTION_TYPE` (:class:`MethodPointer`): the loop is compiled
+once for every method, and a method compiles on its first use and loads from numba's cache
+after (``cache=True``; a changed source file recompiles).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+# numba's first-class function support takes the address of a dispatcher's compiled
+# C wrapper through this helper (numba is pinned to 0.68.x in pyproject.toml)
+from numba.experimental.function_type import _get_wrapper_address
+
+from mmcsim.methods.interface import (
+    FUNCTION_TYPE,
+    METHOD_INPUT,
+    METHOD_OUTPUT,
+    OPTIONAL_OUTPUTS,
+    SIGNATURE,
+    ReferenceMethod,
+)
+
+#: Guard cells written around a probed method's ``state`` and ``par`` to detect writes outside
+#: them.
+GUARD = 64
+_CANARY = -7.7e307
+
+_POINTERS: dict[int, MethodPointer] = {}
+
+
+class MethodError(ValueError):
+    """A reference method cannot be used: not compilable, wrong interface, non-finite output."""
+
+
+class MethodPointer(types.WrapperAddressProtocol):
+    """A method's compiled kernel as a first-class function for the compiled loop.
+
+    Parameters
+    ----------
+    method : ReferenceMethod
+        The method; its kernel is compiled for :data:`SIGNATURE` here (or loaded from the
+        cache).
+
+    Raises
+    ------
+    MethodError
+        If numba cannot compile the kernel for the interface.
+    """
+
+    def __init__(self, method: ReferenceMethod) -> None:
+        self.method = method
+        try:
+            method.kernel.compile(SIGNATURE.args)
+        except Exception as exc:  # noqa: BLE001 - every compile failure is the method's
+            raise MethodError(
+                f"reference method {method.name!r} does not compile for the interface "
+                f"kernel(inp, par, state, out) (docs/methods.md): {type(exc).__name__}: "
+                f"{_first_lines(exc)}") from None
+
+    def __wrapper_address__(self) -> int:
+        return _get_wrapper_address(self.method.kernel, SIGNATURE)
+
+    def signature(self):
+        """The numba signature (:data:`SIGNATURE`)."""
+        return SIGNATURE
+
+
+@njit(cache=True, _nrt=False)
+def _idle_kernel(inp, par, state, out):
+    pass
+
+
+#: A method that does nothing, for controllers that never call one (the open loop).
+IDLE = ReferenceMethod("idle", _idle_kernel, description="does nothing (open loop)")
+
+
+def method_pointer(method: ReferenceMethod) -> MethodPointer:
+    """The compiled kernel of a method, once per process.
+
+    Parameters
+    ----------
+    method : ReferenceMethod
+        The method.
+
+    Returns
+    -------
+    MethodPointer
+    """
+    p = _POINTERS.get(id(method))
+    if p is None or p.method is not method:
+        p = MethodPointer(method)
+        _POINTERS[id(method)] = p
+    return p
+
+
+@njit(cache=True, _nrt=False)
+def _call(fn, inp, par, state, out):
+    fn(inp, par, state, out)
+
+
+def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
+                state: np.ndarray) -> np.ndarray:
+    """One checked call of a method from Python, through the same function pointer as the loop.
+
+    ``state`` is advanced in place. The call runs with guard cells around ``par`` and
+    ``state``; a write into them, or a non-finite output the controller reads, raises.
+
+    Parameters
+    ----------
+    method : ReferenceMethod
+        The method.
+    inp : ndarray
+        One-element :data:`METHOD_INPUT` array.
+    par : ndarray
+        The method's constants.
+    state : ndarray
+        Its state (``method.state_size`` entries).
+
+    Returns
+    -------
+    ndarray
+        One-element :data:`METHOD_OUTPUT` array.
+
+    Raises
+    ------
+    MethodError
+        On a write outside ``par`` or ``state`` or a non-finite output.
+    """
+    ptr = method_pointer(method)
+    n_par, n_st = par.size, state.size
+    pbuf = np.full(n_par + 2 * GUARD, _CANARY)
+    sbuf = np.full(n_st + 2 * GUARD, _CANARY)
+    pbuf[GUARD:GUARD + n_par] = par
+    sbuf[GUARD:GUARD + n_st] = state
+    out = METHOD_OUTPUT.zeros()
+    _call(ptr, inp[0], pbuf[GUARD:GUARD + n_par], sbuf[GUARD:GUARD + n_st], out[0])
+    for what, buf, n in (("par", pbuf, n_par), ("state", sbuf, n_st)):
+        if np.any(buf[:GUARD] != _CANARY) or np.any(buf[GUARD + n:] != _CANARY):
+            raise MethodError(
+                f"reference method {method.name!r} wrote outside its {what} array of {n} "
+                f"entries" + (" (declare a larger state_size)" if what == "state" else ""))
+    state[...] = sbuf[GUARD:GUARD + n_st]
+    bad = nonfinite_outputs(out[0], method.sets)
+    if bad:
+        raise MethodError(f"reference method {method.name!r} returned a non-finite "
+                          f"{', '.join(bad)}")
+    return out
+
+
+def read_outputs(sets: tuple[str, ...]) -> tuple[str, ...]:
+    """The output fields the controller reads from a method that sets ``sets``.
+
+    Parameters
+    ----------
+    sets : tuple of str
+        Which of :data:`OPTIONAL_OUTPUTS` the method sets.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return tuple(n for n in METHOD_OUTPUT.names if n not in OPTIONAL_OUTPUTS or n in sets)
+
+
+def nonfinite_outputs(out, sets: tuple[str, ...]) -> list[str]:
+    """Names of the outputs the controller reads that are NaN or infinite.
+
+    Parameters
+    ----------
+    out : numpy.void
+        A :data:`METHOD_OUTPUT` record.
+    sets : tuple of str
+        Which optional outputs the method sets.
+
+    Returns
+    -------
+    list of str
+    """
+    return [n for n in read_outputs(sets) if not np.all(np.isfinite(out[n]))]
+
+
+def describe_record(rec, limit: int = 12) -> str:
+    """A one-line ``name=value`` text of a record's fields (for error messages).
+
+    Parameters
+    ----------
+    rec : numpy.void
+        A record of :data:`METHOD_INPUT` or :data:`METHOD_OUTPUT`.
+    limit : int
+        Most fields shown.
+
+    Returns
+    -------
+    str
+    """
+    parts = []
+    for name in rec.dtype.names[:limit]:
+        v = np.asarray(rec[name])
+        parts.append(f"{name}={np.array2string(v, precision=4, separator=',')}"
+                     if v.ndim else f"{name}={v.item():.6g}")
+    return ", ".join(parts)
+
+
+def _first_lines(exc: BaseException, n: int = 3) -> str:
+    lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+    text = " ".join(lines[:n])
+    return text if len(text) <= 400 else text[:397] + "..."
+
+
+__all__ = ["FUNCTION_TYPE", "IDLE", "METHOD_INPUT", "MethodError", "MethodPointer", "call_method",
+           "describe_record", "method_pointer", "nonfinite_outputs", "read_outputs"]
