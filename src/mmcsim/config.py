@@ -136,8 +136,8 @@ def scenario_from_config(d: Mapping[str, Any], source: str = "<string>") -> Scen
     ValueError
         Naming the offending key, its value and what is allowed.
     """
-    from mmcsim.sim.engine import MODELS
     from mmcsim.methods import method_spec
+    from mmcsim.sim.engine import MODELS
     from mmcsim.studies.paper import PAPER_SCENARIOS, TIMINGS
     from mmcsim.studies.scenario import scenario_from_dict
 

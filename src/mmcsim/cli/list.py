@@ -43,7 +43,6 @@ def main(args: argparse.Namespace) -> int:
     int
         The exit code.
     """
-    from mmcsim.refcalc import METHOD_NAMES
     from mmcsim.studies.paper import PAPER_SCENARIOS, describe
 
     what = args.what
@@ -53,9 +52,13 @@ def main(args: argparse.Namespace) -> int:
         for n in PAPER_SCENARIOS:
             print(f"  {n:<{w}}  {describe(n)}")
     if what in ("all", "methods"):
+        from mmcsim.methods import builtin_methods
+
         print("methods (--method):")
-        for k, v in METHOD_NAMES.items():
-            print(f"  {k}  {v.split(': ', 1)[-1]}")
+        for m in builtin_methods():
+            print(f"  {m.name}  {m.description.split(': ', 1)[-1]}")
+        print("  package.module:function  your own method, by import path (docs/methods.md, "
+              "'Write your own reference method'; examples/my_method.py)")
     if what in ("all", "models"):
         print("models (--model):")
         print("  averaged   one equivalent capacitor per arm (fast; default of mmcsim run)")

@@ -90,10 +90,9 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.cli.sweep import check_run_options
     from mmcsim.config import parse_set_overrides
     from mmcsim.io.paths import check_output_folder
+    from mmcsim.methods import method_spec
     from mmcsim.studies.paper import PAPER_SCENARIOS
     from mmcsim.studies.reproduce import reproduce
-
-    from mmcsim.methods import method_spec
 
     methods = []
     for x in str(args.methods).split(","):

@@ -190,7 +190,6 @@ def default_out(sc: Scenario) -> Path:
     pathlib.Path
     """
     from mmcsim.io.paths import inside, name_component
-
     from mmcsim.methods import resolve_method
 
     label = resolve_method(sc.control.method).label

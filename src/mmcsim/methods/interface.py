@@ -202,9 +202,7 @@ class ReferenceMethod:
     @property
     def label(self) -> str:
         """Short label for file names and table columns: ``m4`` or the function's name."""
-        if self.builtin is not None:
-            return f"m{self.builtin}"
-        return self.name.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
+        return method_label(self.name)
 
     @property
     def title(self) -> str:
@@ -275,6 +273,38 @@ def as_kernel(fn):
     if not callable(fn):
         raise TypeError(f"a reference method must be a function, got {type(fn).__name__}")
     return numba.njit(cache=True, error_model="numpy")(fn)
+
+
+def method_key(spec) -> tuple:
+    """Sort key of method specs: the built-ins by number, then the others by name.
+
+    Parameters
+    ----------
+    spec : int or str
+        A method spec as a configuration or a table holds it (``4``, ``"4"``, a path).
+
+    Returns
+    -------
+    tuple
+    """
+    text = str(spec)
+    return (0, int(text), "") if text.isdigit() else (1, 0, text)
+
+
+def method_label(spec) -> str:
+    """Short label of a method for file names and columns: ``m4``, or the function's name.
+
+    Parameters
+    ----------
+    spec : int or str
+        A method spec.
+
+    Returns
+    -------
+    str
+    """
+    text = str(spec)
+    return f"m{text}" if text.isdigit() else text.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
 
 
 def _first_line(doc: str | None) -> str:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import importlib
 import re
 
-from mmcsim.methods.interface import ReferenceMethod, reference_method
+from mmcsim.methods.interface import ReferenceMethod, method_key, method_label, reference_method
 from mmcsim.methods.joint import JOINT_METHOD
 from mmcsim.methods.paper import PAPER_METHODS
 
@@ -30,6 +30,9 @@ from mmcsim.methods.paper import PAPER_METHODS
 BUILTIN = {m.builtin: m for m in (*PAPER_METHODS, JOINT_METHOD)}
 #: Methods given as objects in this process, by import path.
 _REGISTERED: dict[str, ReferenceMethod] = {}
+
+__all__ = ["BUILTIN", "builtin_methods", "method_key", "method_label", "method_spec",
+           "resolve_method"]
 
 _PATH = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
 _ALLOWED = ("an integer 0-5 (0-4 the paper's methods, 5 the joint allocation) or an import "
@@ -52,38 +55,6 @@ def builtin_methods() -> tuple[ReferenceMethod, ...]:
     tuple of ReferenceMethod
     """
     return tuple(BUILTIN[k] for k in sorted(BUILTIN))
-
-
-def method_key(spec) -> tuple:
-    """Sort key of method specs: the built-ins by number, then the others by name.
-
-    Parameters
-    ----------
-    spec : int or str
-        A method spec as a configuration or a table holds it (``4``, ``"4"``, a path).
-
-    Returns
-    -------
-    tuple
-    """
-    text = str(spec)
-    return (0, int(text), "") if text.isdigit() else (1, 0, text)
-
-
-def method_label(spec) -> str:
-    """Short label of a method for file names and columns: ``m4``, or the function's name.
-
-    Parameters
-    ----------
-    spec : int or str
-        A method spec.
-
-    Returns
-    -------
-    str
-    """
-    text = str(spec)
-    return f"m{text}" if text.isdigit() else text.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
 
 
 def method_spec(spec) -> int | str:

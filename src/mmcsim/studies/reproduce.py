@@ -212,9 +212,8 @@ def reproduce(
     """
     from tqdm import tqdm
 
-    from mmcsim.studies.budget import Estimate, check, estimate_scenario
-
     from mmcsim.sim import check_method
+    from mmcsim.studies.budget import Estimate, check, estimate_scenario
 
     out = Path(out)
     methods = tuple(method_spec(m) for m in methods)

@@ -296,6 +296,7 @@ def ride_through_counts(off, runs, keys: list[str]) -> dict:
     for m, d in runs.groupby(runs["control.method"].astype(str), sort=False):
         d = d.set_index(keys).reindex(o.index)
         ride = d["outcome"].isin(["survives", "drifts"])
-        res[int(m) if m.isdigit() else m] = {"ride": int(ride.sum()), "clean": int((d["outcome"] == "survives").sum()),
-                       "harm": int((ride_off & ~ride).sum())}
+        res[int(m) if m.isdigit() else m] = {
+            "ride": int(ride.sum()), "clean": int((d["outcome"] == "survives").sum()),
+            "harm": int((ride_off & ~ride).sum())}
     return res

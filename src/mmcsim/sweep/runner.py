@@ -454,6 +454,35 @@ class SweepResult:
         return load_results(self.path)
 
 
+def check_methods(points: list[GridPoint]) -> None:
+    """Compile and probe every reference method of a sweep once, before any run.
+
+    A method that does not compile or fails its probe would fail every run of it; this stops
+    the sweep before its output folder is made (:func:`mmcsim.sim.check_method`). Points
+    whose scenario did not validate are left to their runs (they end as errors).
+
+    Parameters
+    ----------
+    points : list of GridPoint
+        The sweep's points.
+
+    Raises
+    ------
+    ValueError
+        A method that cannot be used, with its name.
+    """
+    from mmcsim.sim import check_method
+
+    seen = set()
+    for p in points:
+        if p.scenario is None:
+            continue
+        spec = p.scenario["control"]["method"]
+        if spec not in seen:
+            seen.add(spec)
+            check_method(spec)
+
+
 def run_sweep(
     study: Study,
     out_dir: str | Path,
@@ -532,6 +561,7 @@ def run_sweep(
         check(run_est, limits, allow_large, "pass --allow-large")
         check(estimate_sweep(study.size, run_est, workers), limits, allow_large,
               "pass --allow-large", check_time=False)
+    check_methods(points)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = out / TABLE_NAME
