@@ -162,7 +162,9 @@ def test_list(capsys):
     for needle in ("ac_C ", "internal_D_dev10", "  4  U_diff + U_sum", "submodule ", "compare"):
         assert needle in out
     assert cli.main(["list", "methods"]) == 0
-    assert len(capsys.readouterr().out.strip().splitlines()) == 7  # header + Methods 0-5
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 8  # header, Methods 0-5, how to add one
+    assert "package.module:function" in lines[-1]
 
 
 def test_plot(run_dir, tmp_path, capsys):

@@ -469,7 +469,8 @@ def test_suite_check_fails_when_a_public_docstring_breaks(monkeypatch):
     # break a real public docstring: drop one parameter's entry and misname another
     from mmcsim import api
     doc = api.scenario.__doc__
-    broken = doc.replace("    method : int, optional", "    methd : int, optional")
+    broken = doc.replace("    method : int, str, ReferenceMethod or callable, optional",
+                         "    methd : int, optional")
     assert broken != doc
     monkeypatch.setattr(api.scenario, "__doc__", broken)
     problems = all_problems()

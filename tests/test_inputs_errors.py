@@ -171,9 +171,12 @@ def test_exit_codes_in_every_help(capsys):
 
 
 def test_argparse_errors_are_one_line(capsys):
-    assert cli.main(["run", "--method", "7"]) == 2
+    assert cli.main(["run", "--model", "fast"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "invalid choice" in err and "--help" in err
+    assert cli.main(["run", "--method", "7"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "parameter 'method' = 7 is not allowed" in err and "0-5" in err
 
 
 def test_the_guide_lists_every_scenario_key():

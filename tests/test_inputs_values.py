@@ -74,15 +74,17 @@ def test_study_save_netcdf_must_be_a_boolean():
                                               "endpoint": "no"}}})
 
 
-def test_method_is_an_integer_everywhere():
+def test_method_is_a_builtin_number_or_an_import_path_everywhere():
     from mmcsim.studies.paper import paper_scenario
 
-    for bad in (2.0, True, "2"):
+    for bad in (2.0, True, "2.0", 6, "two", "mod:", ["2"]):
         with pytest.raises(ValueError, match="method"):
             paper_scenario("ac_C", method=bad)
         with pytest.raises(ValueError, match="method"):
             scenario_from_dict({"control": {"method": bad}})
     assert scenario_from_dict({"control": {"method": 2}}).control.method == 2
+    # a number given as text is the built-in (as on the command line)
+    assert scenario_from_dict({"control": {"method": "2"}}).control.method == 2
 
 
 def test_integers_stay_integers_in_numeric_fields():

@@ -26,7 +26,8 @@ from types import ModuleType
 ALIASES: dict[str, str] = {}
 
 #: Order of the top-level API index (the rest follows alphabetically).
-PACKAGE_ORDER = ["mmcsim", "mmcsim.api", "mmcsim.refcalc", "mmcsim.plant", "mmcsim.control",
+PACKAGE_ORDER = ["mmcsim", "mmcsim.api", "mmcsim.refcalc", "mmcsim.methods", "mmcsim.plant",
+                 "mmcsim.control",
                  "mmcsim.faults", "mmcsim.sim", "mmcsim.studies", "mmcsim.results",
                  "mmcsim.plots", "mmcsim.io", "mmcsim.sweep", "mmcsim.config", "mmcsim.cli",
                  "mmcsim.records"]

@@ -5,7 +5,8 @@ One module per command, imported directly: :mod:`~mmcsim.cli.run` (one scenario)
 (figures from saved results), :mod:`~mmcsim.cli.export` (COMTRADE, CSV),
 :mod:`~mmcsim.cli.compare` (reference methods 0-5 at one operating point),
 :mod:`~mmcsim.cli.reproduce` (the paper's comparison), :mod:`~mmcsim.cli.sweep` and
-:mod:`~mmcsim.cli.map` (parameter sweeps and survival maps). Each module defines ``NAME``,
+:mod:`~mmcsim.cli.map` (parameter sweeps and survival maps), :mod:`~mmcsim.cli.score` (the
+standard bench of a reference method). Each module defines ``NAME``,
 ``HELP``, ``DESCRIPTION``, ``EPILOG``, ``add_arguments(parser)`` and ``main(args) -> int``;
 the library keeps the plain functions (``reproduce``, ``run_sweep``, ``make_maps``, ...).
 
@@ -32,6 +33,7 @@ from mmcsim.cli import map as _map
 from mmcsim.cli import plot as _plot
 from mmcsim.cli import reproduce as _reproduce
 from mmcsim.cli import run as _run
+from mmcsim.cli import score as _score
 from mmcsim.cli import sweep as _sweep
 from mmcsim.cli._common import (
     EXIT_CODES_HELP,
@@ -50,7 +52,7 @@ from mmcsim.config import DEFAULT_REC_DT
 # list() or map().
 
 #: The commands, in the order of ``mmcsim --help``.
-COMMANDS = (_run, _list, _plot, _export, _compare, _reproduce, _sweep, _map)
+COMMANDS = (_run, _list, _plot, _export, _compare, _reproduce, _sweep, _map, _score)
 
 __all__ = [
     "COMMANDS",

@@ -19,7 +19,8 @@ DESCRIPTION = (
     "Draw the fault-survival maps of a sweep folder (results.csv and study.json, checked "
     "before drawing), or run a built-in map study first (--preset)."
 )
-EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n\n"
+EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n"
+          "  mmcsim map --preset sequence --methods 4,5,mypkg.methods:damped_ls\n\n"
           + EXIT_CODES_HELP)
 
 
@@ -45,6 +46,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "|U-|/|U+| x angle) or 'bollen' (methods x type C-G x V x phase)")
     p.add_argument("--resolution", choices=("coarse", "fine", "dense"), default="coarse",
                    help="grid of the preset (default coarse)")
+    p.add_argument("--methods", "--method", dest="methods", default="0,1,2,3,4,5",
+                   metavar="METHODS",
+                   help="comma-separated methods of the preset: 0-5 and import paths "
+                        "package.module:function (default 0,1,2,3,4,5)")
     p.add_argument("--out", "-o", default=None, metavar="DIR",
                    help="output folder of the preset sweep (default: map_<preset>_"
                         "<resolution>)")
@@ -73,8 +78,17 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.sweep.study import preset_study
 
     check_run_options(args)
+    from mmcsim.methods import method_spec
+
+    methods = tuple(method_spec(m.strip()) for m in str(args.methods).split(",") if m.strip())
+    if not methods:
+        raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: name at "
+                         "least one method")
+    if args.preset is None and str(args.methods) != "0,1,2,3,4,5":
+        raise ValueError("parameter '--methods' is allowed with --preset only (a sweep "
+                         "folder's methods are in its study)")
     if args.preset is not None:
-        study = preset_study(args.preset, args.resolution)
+        study = preset_study(args.preset, args.resolution, methods=methods)
         given = args.out or args.folder
         folder = user_path(given, "--out") if given else Path(name_component(study.name))
         check_output_folder(folder)

@@ -8,6 +8,9 @@ after (``cache=True``; a changed source file recompiles).
 
 from __future__ import annotations
 
+import time
+
+import numba
 import numpy as np
 from numba import njit, types
 
@@ -30,6 +33,7 @@ GUARD = 64
 _CANARY = -7.7e307
 
 _POINTERS: dict[int, MethodPointer] = {}
+_BOUNDS_CHECKED: dict[int, tuple] = {}
 
 
 class MethodError(ValueError):
@@ -102,6 +106,54 @@ def _call(fn, inp, par, state, out):
     fn(inp, par, state, out)
 
 
+@njit(cache=True, _nrt=False)
+def _call_all(fn, inputs, par, state, out):
+    for i in range(inputs.shape[0]):
+        fn(inputs[i], par, state, out)
+
+
+def time_calls(method: ReferenceMethod, inputs: np.ndarray, par: np.ndarray) -> float:
+    """Wall time of one call of a method's kernel over a batch of inputs, in s.
+
+    The calls go through the same function pointer as in the controller; the state carries
+    from one input to the next.
+
+    Parameters
+    ----------
+    method : ReferenceMethod
+        The method.
+    inputs : ndarray
+        Records of :data:`METHOD_INPUT`.
+    par : ndarray
+        The method's constants.
+
+    Returns
+    -------
+    float
+        Seconds per call (one batch; take the best of several for a figure).
+    """
+    ptr = method_pointer(method)
+    state = np.zeros(method.state_size)
+    out = METHOD_OUTPUT.zeros()
+    _call_all(ptr, inputs[:1], par, state, out[0])  # compiled and warm
+    t0 = time.perf_counter()
+    _call_all(ptr, inputs, par, state, out[0])
+    return (time.perf_counter() - t0) / max(inputs.shape[0], 1)
+
+
+def _bounds_checked(method: ReferenceMethod):
+    """A copy of a method's kernel with numba's bounds checks (not cached), or None."""
+    hit = _BOUNDS_CHECKED.get(id(method))
+    if hit is not None and hit[0] is method:
+        return hit[1]
+    py = getattr(method.kernel, "py_func", None)
+    k = None
+    if py is not None and method.builtin is None:
+        k = numba.njit(boundscheck=True, error_model="numpy")(py)
+    _BOUNDS_CHECKED[id(method)] = (method, k)
+    return k
+
+
 def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
                 state: np.ndarray) -> np.ndarray:
     """One checked call of a method from Python, through the same function pointer as the loop.
@@ -131,6 +183,16 @@ def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
         On a write outside ``par`` or ``state`` or a non-finite output.
     """
     ptr = method_pointer(method)
+    checked = _bounds_checked(method)
+    if checked is not None:
+        # the user's kernel once more with numba's bounds checks, on copies of its arrays:
+        # an index outside an array (a state, par or output field too short) is an error
+        try:
+            checked(inp.copy()[0], par.copy(), state.copy(), METHOD_OUTPUT.zeros()[0])
+        except IndexError as exc:
+            raise MethodError(
+                f"reference method {method.name!r} indexes outside an array ({exc}): check "
+                "its state_size and the sizes of the output fields (METHOD_OUTPUT)") from None
     n_par, n_st = par.size, state.size
     pbuf = np.full(n_par + 2 * GUARD, _CANARY)
     sbuf = np.full(n_st + 2 * GUARD, _CANARY)
@@ -212,4 +274,5 @@ def _first_lines(exc: BaseException, n: int = 3) -> str:
 
 
 __all__ = ["FUNCTION_TYPE", "IDLE", "METHOD_INPUT", "MethodError", "MethodPointer", "call_method",
-           "describe_record", "method_pointer", "nonfinite_outputs", "read_outputs"]
+           "describe_record", "method_pointer", "nonfinite_outputs", "read_outputs",
+           "time_calls"]

@@ -148,6 +148,18 @@ class MethodContext:
 
 
 def _no_params(ctx: MethodContext) -> np.ndarray:
+    """No constants: an empty ``par``.
+
+    Parameters
+    ----------
+    ctx : MethodContext
+        Unused.
+
+    Returns
+    -------
+    ndarray
+        Empty float array.
+    """
     return np.zeros(0)
 
 

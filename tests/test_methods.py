@@ -1,0 +1,244 @@
+"""The reference-method interface: methods by import path, bad methods, caching, the outputs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mmcsim
+from mmcsim.methods import (
+    MethodError,
+    builtin_methods,
+    method_spec,
+    reference_method,
+    resolve_method,
+)
+from mmcsim.sim import MethodFailure, check_method
+from mmcsim.studies.paper import paper_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: An external package: Method 4's kernel with the clip rule, a method that sets U_diff^0DC
+#: to zero and puts nothing on the AC currents, and a counter of its own calls.
+EXTPKG = '''
+import numpy as np
+from numba import njit
+from mmcsim.methods import reference_method
+from mmcsim.methods.paper import paper_kernel, paper_params, STATE_SIZE
+
+def _clip_params(ctx):
+    p = paper_params(4)(ctx)
+    p[1], p[2] = 1.0, 1.0   # per-phase limits, the clip rule
+    return p
+
+clip4 = reference_method(paper_kernel, params=_clip_params, state_size=STATE_SIZE)
+
+@njit(cache=True)
+def nothing(inp, par, state, out):
+    out.Isum_p = 0j
+    out.Isum_n = 0j
+    for k in range(3):
+        out.P_und[k] = inp.P_ul[k]
+    out.undelivered = (inp.P_ul[0] ** 2 + inp.P_ul[1] ** 2 + inp.P_ul[2] ** 2) ** 0.5
+    out.delivered = 0.0
+    out.scale = 1.0
+    out.hold = 1.0
+    out.U0 = 0.0
+
+off = reference_method(nothing, sets=("U0",))
+
+@reference_method(state_size=1)
+def counter(inp, par, state, out):
+    state[0] += 1.0
+    out.Isum_p = complex(1e-6 * state[0], 0.0)
+    out.Isum_n = 0j
+    out.scale = 1.0
+    out.delivered = 1.0
+'''
+
+
+@pytest.fixture(scope="module")
+def extpkg(tmp_path_factory):
+    """A package in a temporary folder outside the source tree, on sys.path."""
+    root = tmp_path_factory.mktemp("ext")
+    (root / "extpkg").mkdir()
+    (root / "extpkg" / "__init__.py").write_text("")
+    (root / "extpkg" / "mod.py").write_text(EXTPKG)
+    sys.path.insert(0, str(root))
+    yield root
+    sys.path.remove(str(root))
+
+
+def _short(scenario="ac_C", **control):
+    s = paper_scenario(scenario, 4, "averaged", rec_dt=1e-3)
+    return s.with_(sim={"t_end": 0.3}, fault={"t_start": 0.1, "t_clear": 0.25},
+                   control=control)
+
+
+# ------------------------------------------------------------------------ specs and registry
+def test_specs_resolve_to_the_builtins():
+    assert [m.builtin for m in builtin_methods()] == [0, 1, 2, 3, 4, 5]
+    assert resolve_method("4") is resolve_method(4)
+    assert method_spec(" 5 ") == 5
+    for bad in (6, -1, True, 4.0, "six", "mod:", ":fn", "a b:c", None, [4]):
+        with pytest.raises(ValueError, match="parameter 'method'"):
+            method_spec(bad)
+
+
+def test_import_path_errors_name_the_module_and_attribute(extpkg):
+    with pytest.raises(ValueError, match="module 'no_such_pkg.mod' does not import"):
+        method_spec("no_such_pkg.mod:fn")
+    with pytest.raises(ValueError, match="has no attribute 'missing'"):
+        method_spec("extpkg.mod:missing")
+    with pytest.raises(ValueError, match="is a ndarray, not a function|is a module"):
+        method_spec("extpkg.mod:np")
+    assert method_spec("extpkg.mod:clip4") == "extpkg.mod:clip4"
+
+
+def test_method_object_is_registered_under_its_path():
+    @reference_method
+    def local(inp, par, state, out):
+        out.scale = 1.0
+
+    spec = method_spec(local)
+    assert spec == "test_methods:test_method_object_is_registered_under_its_path.<locals>.local"
+    assert resolve_method(spec) is local
+    assert mmcsim.scenario("ac_C", method=local).control.method == spec
+
+
+# ------------------------------------------------------------------------ the closed loop
+def test_builtin_through_the_interface_equals_the_library(extpkg):
+    """The external clip4 (the built-in kernel with other parameters) and the built-in
+    Method 4 with limit_rule = clip give the same bits: the interface adds nothing."""
+    a = _short(limit_rule="clip").run().to_xarray()
+    b = _short(method="extpkg.mod:clip4").run().to_xarray()
+    for v in ("E_ul_f", "i_arm", "U0dc", "I_sum_pos_re", "I_sum_neg_im", "refcalc_limited"):
+        np.testing.assert_array_equal(a[v].values, b[v].values)
+
+
+def test_optional_outputs_are_read_only_when_declared(extpkg):
+    res = _short("internal_D", method="extpkg.mod:off").run()
+    ds = res.to_xarray()
+    assert np.all(ds["U0dc"].values == 0.0)  # set by the method, no U_diff^0DC loop
+    assert np.all(ds["I_sum_pos_re"].values == 0.0)
+    assert np.all(ds["refcalc_limited"].values == 0.0)
+
+
+def test_state_persists_between_updates(extpkg):
+    ds = _short(method="extpkg.mod:counter").run().to_xarray()
+    n = ds["I_sum_pos_re"].values / 1e-6
+    # one update per sample (T_s = 100 us), recorded every 1 ms: 10 updates per row
+    np.testing.assert_allclose(np.diff(n[1:-1]), 10.0, rtol=1e-9)
+
+
+# ------------------------------------------------------------------------ bad methods
+BAD = {
+    "not_numba": ('''
+def fn(inp, par, state, out):
+    out.Isum_p = complex(len({"a": open}), 0)
+''', "does not compile for the interface"),
+    "signature": ('''
+def fn(inp, out):
+    out.Isum_p = 0j
+''', "does not compile for the interface"),
+    "state_size": ('''
+from mmcsim.methods import reference_method
+@reference_method(state_size=2)
+def fn(inp, par, state, out):
+    state[5] = 1.0
+    out.scale = 1.0
+''', "outside an array|outside its state"),
+    "output_size": ('''
+def fn(inp, par, state, out):
+    for k in range(4):
+        out.P_und[k] = 1.0
+''', "outside an array"),
+    "nan": ('''
+def fn(inp, par, state, out):
+    out.Isum_p = complex(np.nan, 0.0)
+''', "non-finite Isum_p"),
+    "inf_late": ('''
+def fn(inp, par, state, out):
+    out.scale = 1.0
+    out.delivered = 1.0
+    if inp.t > 0.05:
+        out.sigma_min = np.inf
+''', None),
+    "uz_earthed": ('''
+from mmcsim.methods import reference_method
+@reference_method(sets=("U_z",))
+def fn(inp, par, state, out):
+    out.scale = 1.0
+''', "needs an isolated AC neutral"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_method_gets_a_clear_error(case, tmp_path, monkeypatch):
+    src, match = BAD[case]
+    mod = f"badmethod_{case}"
+    (tmp_path / f"{mod}.py").write_text("import numpy as np\n" + textwrap.dedent(src))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    spec = f"{mod}:fn"
+    sc = _short(method=spec)
+    if case == "uz_earthed":
+        with pytest.raises(MethodError, match=match):
+            sc.with_(params={"neutral": "earthed"}).run()
+        return
+    if match is not None:
+        with pytest.raises(MethodError, match=match):
+            check_method(spec)
+        with pytest.raises(MethodError, match=match):
+            sc.run()
+        return
+    check_method(spec)  # fine at the rated point ...
+    with pytest.raises(MethodFailure, match=r"badmethod_inf_late:fn.*non-finite sigma_min at "
+                                             r"t = 0\.05\d+ s; its inputs: Ug_p="):
+        sc.run()  # ... and stopped, with the time and its inputs, where it broke
+
+
+# ------------------------------------------------------------------------ command line, cache
+def _cli(args, cwd, env):
+    return subprocess.run([sys.executable, "-m", "mmcsim", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=1800)
+
+
+def test_external_package_on_the_command_line(tmp_path):
+    """A method in a folder outside the source tree, not installed: run it, then change its
+    source and run again: it recompiles (a cache miss) and the result changes."""
+    pkg = tmp_path / "site" / "extpkg"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "mod.py").write_text(EXTPKG)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"),
+                                                         str(ROOT / "src")]),
+           "MPLBACKEND": "Agg"}
+    common = ["--set", "sim.t_end=0.2", "--set", "fault.t_start=0.1", "--set",
+              "fault.t_clear=0.15", "--no-figure", "-q"]
+    r = _cli(["run", "ac_C", "--method", "extpkg.mod:off", "--out", "a", *common], tmp_path,
+             env)
+    assert r.returncode == 0, r.stderr
+    res = mmcsim.load(tmp_path / "a" / "result.nc")
+    assert res.config["control"]["method"] == "extpkg.mod:off"
+    assert "extpkg.mod:off" in res.summary()
+    u0 = res["U0dc"].values
+    assert np.all(u0 == 0.0)
+    # a changed source: U_diff^0DC = 1 kV now
+    (pkg / "mod.py").write_text(EXTPKG.replace("    out.U0 = 0.0", "    out.U0 = 1000.0"))
+    r = _cli(["run", "ac_C", "--method", "extpkg.mod:off", "--out", "b", *common], tmp_path,
+             env)
+    assert r.returncode == 0, r.stderr
+    u0b = mmcsim.load(tmp_path / "b" / "result.nc")["U0dc"].values
+    assert np.all((u0b == 1000.0) | (u0b == np.clip(1000.0, 0, u0b)))
+    assert u0b.max() == 1000.0
+    # a bad path: one line, exit code 2, nothing written
+    r = _cli(["run", "ac_C", "--method", "extpkg.mod:nope", "--out", "c", *common], tmp_path,
+             env)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "has no attribute 'nope'" in r.stderr and not (tmp_path / "c").exists()
