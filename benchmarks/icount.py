@@ -178,7 +178,7 @@ def under_valgrind(argv: list[str], script: str | None = None,
 # ------------------------------------------------------------------------------------------
 # the measured programs (run inside valgrind)
 # ------------------------------------------------------------------------------------------
-def _setup(model: str, n: int, t_end: float, controller: str, **sim):
+def _setup(model: str, n: int, t_end: float, controller: str, method: str = "4", **sim):
     import numpy as np
 
     from mmcsim.control.interface import openloop_controller
@@ -193,7 +193,7 @@ def _setup(model: str, n: int, t_end: float, controller: str, **sim):
     p = MMCParams(N=n)
     cfg = SimConfig(model=model, t_end=t_end, **sim)
     if controller == "paper":
-        ctrl = paper_controller(p, cfg)
+        ctrl = paper_controller(p, cfg, method=int(method) if method.isdigit() else method)
     else:
         ss = steady_state(p, OperatingPoint())
         ctrl = openloop_controller(openloop_params(p.omega, ss.A, ss.U_diff))
@@ -217,11 +217,13 @@ def prog_loop(args) -> None:
 
     cnt = Counter(Path(os.environ["ICOUNT_LIB"]))
     for n in args.n:
-        p, cfg, sched, ctrl, _ = _setup(args.model, n, args.warm + args.t_end, args.controller)
+        p, cfg, sched, ctrl, _ = _setup(args.model, n, args.warm + args.t_end, args.controller,
+                                        method=args.method)
         plant, lc, rec, ls, n_steps = _loop_state(p, cfg, sched, ctrl)
         warm = int(round(args.warm / cfg.dt))
         run_loop(lc, plant, ctrl, sched, rec, ls, warm)
-        cnt.measure(f"loop {args.model} N={n} steps={n_steps - warm}", run_loop, lc, plant,
+        cnt.measure(f"loop {args.model} N={n} method={args.method} steps={n_steps - warm}",
+                    run_loop, lc, plant,
                     ctrl, sched, rec, ls, n_steps)
         assert int(ls["code"]) == 0 and int(ls["step"]) == n_steps, ls["code"]
 
@@ -276,6 +278,8 @@ def main(argv=None) -> int:
     lp.add_argument("--t-end", type=float, default=0.05)
     lp.add_argument("--warm", type=float, default=0.02)
     lp.add_argument("--controller", choices=("paper", "openloop"), default="paper")
+    lp.add_argument("--method", default="4",
+                    help="reference method of the paper controller (0-5 or an import path)")
     bp = sub.add_parser("blocks")
     bp.add_argument("--calls", type=int, default=2000)
     bp.add_argument("--t-end", type=float, default=0.05)

@@ -26,13 +26,14 @@ import math
 import numpy as np
 from numba import njit
 
-from mmcsim.control.controller import _limited_references, _seq_phasors
+from mmcsim.control.controller import _seq_phasors
 from mmcsim.control.filters import sos_step
 from mmcsim.control.interface import control_step
 from mmcsim.control.pi import pi_step, pi_step_lim
 from mmcsim.control.pll import pll_step
 from mmcsim.control.resonant import pir_step
 from mmcsim.faults.schedule import frt_current_at, grid_voltage_abc_rot
+from mmcsim.methods.compiled import call_method_at, method_at
 from mmcsim.plant.arms import (
     _rebase_exact,
     _rebase_fast,
@@ -309,13 +310,15 @@ def d_u0_bound(K, U_dc, Ud_p, Ud_n, margin, vs):
 
 
 @njit(cache=True, _nrt=False)
-def d_refcalc(K, cs, cp, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc, u0):
-    # the controller's reference block: the limiter's kernel (or the fixed-limit kernel)
-    rc = cs.refcalc
+def d_refcalc(K, fn, m_in, m_par, m_state, m_out):
+    # the controller's reference block: the method's kernel through its function pointer, on
+    # the input record of the last update (the grid voltage nudged so no call is the same)
+    ug = m_in.Ug_p
     for k in range(K):
-        _limited_references(cs, cp, cp.method, Ug_p + 1e-9 * k, Ug_n, Ud_p, Ud_n, Is_p, Is_n,
-                            Z_arm, P_ul, I_dc, rc)
-    return rc[0]
+        m_in.Ug_p = ug + 1e-9 * k
+        call_method_at(fn, m_in, m_par, m_state, m_out)
+    m_in.Ug_p = ug
+    return m_out.Isum_p.real
 
 
 @njit(cache=True, _nrt=False)
@@ -348,7 +351,8 @@ def d_pir_ac(K, cs, cp, e):
 # the programme
 # ------------------------------------------------------------------------------------------
 def _copy_ctrl(ctrl):
-    return ctrl._replace(st=ctrl.st.copy(), par=ctrl.par.copy())
+    return ctrl._replace(st=ctrl.st.copy(), par=ctrl.par.copy(), m_in=ctrl.m_in.copy(),
+                         m_state=ctrl.m_state.copy(), m_out=ctrl.m_out.copy())
 
 
 def _copy_plant(plant):
@@ -435,12 +439,10 @@ def run_blocks(args, cnt) -> None:
     cs, cp = cs_ctrl.st[0], cs_ctrl.par[0]
     theta = float(sig["theta"])
     Ug_p = complex(sig["U_g_pos_re"], sig["U_g_pos_im"])
-    Ug_n = complex(sig["U_g_neg_re"], sig["U_g_neg_im"])
     Is_p = complex(sig["I_s_pos_re"], sig["I_s_pos_im"])
     Is_n = complex(sig["I_s_neg_re"], sig["I_s_neg_im"])
     Ud_p = complex(sig["U_diff_pos_re"], sig["U_diff_pos_im"])
     Ud_n = complex(sig["U_diff_neg_re"], sig["U_diff_neg_im"])
-    Z_arm = complex(cp["Z_arm_re"], cp["Z_arm_im"])
     P_ul = sig["P_ul_ref"].copy()
     I_dc = sig["I_dc_ref"].copy()
     cnt.measure(f"ctrl: sequence extraction (x3 per sample) calls={K}", d_seq, K, cs, cp,
@@ -457,9 +459,9 @@ def run_blocks(args, cnt) -> None:
                 Is_p, Is_n)
     cnt.measure(f"ctrl: U_diff0 bound calls={K}", d_u0_bound, K, cp["U_dc"], Ud_p, Ud_n,
                 cp["U0_margin"], float(meas["v_sum"].mean()))
-    cnt.measure(f"ctrl: refcalc kernel (Method {int(cp['method'])}) calls={K}", d_refcalc, K,
-                cs, cp, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ul, I_dc,
-                float(sig["U0dc"]))
+    cnt.measure(f"ctrl: reference method ({method_at(cs_ctrl.method).name}) calls={K}", d_refcalc,
+                K, cs_ctrl.method, cs_ctrl.m_in[0], cs_ctrl.m_par, cs_ctrl.m_state,
+                cs_ctrl.m_out[0])
     cnt.measure(f"ctrl: limiter headroom (mean arm energies + per-phase I_max) calls={K}",
                 d_headroom, K, cs, cp, Ud_p, Ud_n, Is_p, Is_n, I_dc, float(sig["E_t_f"]),
                 float(sig["E_ab_f"]), float(sig["E_ac_f"]), sig["E_ul_f"].copy())

@@ -82,7 +82,7 @@ html_show_sourcelink = False
 html_last_updated_fmt = None
 
 # --------------------------------------------------------------------------- MyST
-myst_enable_extensions = ["colon_fence", "deflist"]
+myst_enable_extensions = ["colon_fence", "deflist", "dollarmath", "amsmath"]
 myst_heading_anchors = 3  # `[text](page.md#a-heading)` links resolve
 suppress_warnings = [
     # the pages start their numbering at H1 and the generated report skips no level, but the
@@ -159,7 +159,7 @@ sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
     "gallery_dirs": "auto_examples",
     "filename_pattern": r".*\.py$",  # run every example (each is short with --short)
-    "ignore_pattern": r"__init__\.py",
+    "ignore_pattern": r"(__init__|my_methods)\.py",  # my_methods.py: a module, not a page
     "reset_argv": "mmcsim_gallery.reset_argv",  # --short --out <tmp>
     "plot_gallery": os.environ.get("MMCSIM_DOCS_GALLERY", "1") != "0",
     "download_all_examples": False,

@@ -21,6 +21,7 @@ EXAMPLES = {
                                         "sweep/map_summary.csv"],
     "plot_transients.py": ["transients_internal_D_m4.png"],
     "method5_internal_sag.py": ["method5_internal_sag.png", "method5_internal_sag_metrics.csv"],
+    "own_method.py": ["own_method.png", "own_method_metrics.csv"],
 }
 #: Examples whose --out is one file rather than a folder.
 FILE_OUT = {"plot_conditioning.py": "conditioning.png"}

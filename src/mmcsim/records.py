@@ -210,6 +210,8 @@ class Record:
         for f in self.fields:
             shape = f.record.name if f.record is not None else (
                 "×".join(str(s) for s in f.shape) or "scalar")
+            if f.dtype == "c16" and f.record is None:
+                shape = "complex" if shape == "scalar" else f"{shape} complex"
             rows.append(f"| `{f.name}` | {shape} | {f.unit or '–'} | {f.description} |")
         return "\n".join(rows)
 

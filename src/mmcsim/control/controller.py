@@ -92,6 +92,7 @@ from mmcsim.control.sequence import (
 )
 from mmcsim.faults.schedule import frt_current_at
 from mmcsim.methods import method_spec, resolve_method
+from mmcsim.methods.compiled import call_method_at
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import SteadyState
 from mmcsim.records import Record, Var
@@ -608,8 +609,9 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
     out : record
         Output (:data:`mmcsim.control.signals.CONTROL_OUTPUT`): arm references, trip flag,
         trip cause, method error flag and the recorded signals ``out.sig``.
-    method : first-class function
-        The reference method's kernel (:data:`mmcsim.methods.interface.FUNCTION_TYPE`).
+    method : int
+        Address of the reference method's compiled kernel
+        (:attr:`mmcsim.methods.compiled.MethodPointer.address`).
     m_in, m_out : record
         Its input (:data:`~mmcsim.methods.METHOD_INPUT`, written here at every update) and
         output (:data:`~mmcsim.methods.METHOD_OUTPUT`, held between updates).
@@ -718,7 +720,7 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
                 hd[3 + k] = 0.0
         _method_input(m_in, m_out, cs, cp, meas, Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n,
                       Z_arm, P_ul, P_t, P_ab, P_ac, I_dc, omega, t)
-        method(m_in, m_par, m_state, m_out)
+        call_method_at(method, m_in, m_par, m_state, m_out)
         if not _outputs_finite(m_out, cp):
             out.error = 1.0
         if cp.m_sets_u0 == 1:

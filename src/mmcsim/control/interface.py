@@ -10,9 +10,9 @@ The engine calls :func:`control_step` every ``T_s`` with the measurement record 
 
 A numba function taking another compiled *dispatcher* as an argument cannot be cached on disk;
 a branch on the kind keeps the whole loop cacheable. The reference method is different: the
-controller holds it as a first-class function of one fixed signature
+controller holds the address of its compiled kernel, of one fixed signature
 (:class:`mmcsim.methods.compiled.MethodPointer`), so the loop is compiled and cached once and
-calls any method, built-in or the user's, through its address.
+calls any method, built-in or the user's, through that address.
 """
 
 from __future__ import annotations
@@ -68,8 +68,9 @@ class Controller(NamedTuple):
         Fault-ride-through current table.
     ol : ndarray
         Open-loop parameters (:func:`mmcsim.control.openloop.openloop_params`).
-    method : MethodPointer
-        The reference method's compiled kernel (:mod:`mmcsim.methods`).
+    method : int
+        Address of the reference method's compiled kernel
+        (:attr:`mmcsim.methods.compiled.MethodPointer.address`).
     m_in, m_out : ndarray
         One-element :data:`~mmcsim.methods.METHOD_INPUT` and
         :data:`~mmcsim.methods.METHOD_OUTPUT` records of the method.
@@ -82,7 +83,7 @@ class Controller(NamedTuple):
     par: np.ndarray
     frt: np.ndarray
     ol: np.ndarray
-    method: object
+    method: int
     m_in: np.ndarray
     m_par: np.ndarray
     m_state: np.ndarray
@@ -126,7 +127,7 @@ def paper_controller(params: MMCParams, op: OperatingPoint, cc: ControlConfig,
     m_par = method_params(m, params, op, cc)
     ptr = method_pointer(m)
     probe_method(m, m_par, rated_input(params, cc, ss))
-    return Controller(PAPER, st, par, frt_table_array(frt_table), np.zeros(7), ptr,
+    return Controller(PAPER, st, par, frt_table_array(frt_table), np.zeros(7), ptr.address,
                       METHOD_INPUT.zeros(), m_par, np.zeros(m.state_size),
                       METHOD_OUTPUT.zeros())
 
@@ -255,7 +256,7 @@ def openloop_controller(cpar: np.ndarray) -> Controller:
     """
     return Controller(OPENLOOP, CONTROLLER_STATE.zeros(), CONTROLLER_PARAMS.zeros(),
                       frt_table_array(None), np.ascontiguousarray(cpar, dtype=np.float64),
-                      method_pointer(IDLE), METHOD_INPUT.zeros(), np.zeros(0), np.zeros(0),
+                      method_pointer(IDLE).address, METHOD_INPUT.zeros(), np.zeros(0), np.zeros(0),
                       METHOD_OUTPUT.zeros())
 
 

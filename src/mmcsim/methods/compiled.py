@@ -1,9 +1,13 @@
 """A method's kernel compiled for the interface, and a checked call of it from Python.
 
-The compiled loop holds a method as a first-class function of type
-:data:`~mmcsim.methods.interface.FUNCTION_TYPE` (:class:`MethodPointer`): the loop is compiled
+The compiled loop holds a method as the address of its compiled C wrapper (an integer,
+:attr:`MethodPointer.address`) and calls it with :func:`call_method_at`: the loop is compiled
 once for every method, and a method compiles on its first use and loads from numba's cache
-after (``cache=True``; a changed source file recompiles).
+after (``cache=True``; a changed source file recompiles). An address costs nothing to pass
+into the compiled loop; numba's first-class function objects, the other way to hold a function
+of a fixed signature, are unboxed at every call of the loop through a pickled copy of their
+signature, which measured 1.4 ms per call for this interface's records (6 % of a 1.5 s
+arm-averaged run, and once per progress chunk of a longer one).
 """
 
 from __future__ import annotations
@@ -12,11 +16,13 @@ import time
 
 import numba
 import numpy as np
+from llvmlite import ir
 from numba import njit, types
 
 # numba's first-class function support takes the address of a dispatcher's compiled
 # C wrapper through this helper (numba is pinned to 0.68.x in pyproject.toml)
 from numba.experimental.function_type import _get_wrapper_address
+from numba.extending import intrinsic
 
 from mmcsim.methods.interface import (
     FUNCTION_TYPE,
@@ -33,6 +39,8 @@ GUARD = 64
 _CANARY = -7.7e307
 
 _POINTERS: dict[int, MethodPointer] = {}
+#: The method behind each address handed to the compiled loop (for messages).
+_BY_ADDRESS: dict[int, ReferenceMethod] = {}
 _BOUNDS_CHECKED: dict[int, tuple] = {}
 
 
@@ -41,7 +49,10 @@ class MethodError(ValueError):
 
 
 class MethodPointer(types.WrapperAddressProtocol):
-    """A method's compiled kernel as a first-class function for the compiled loop.
+    """A method's compiled kernel, by the address the compiled loop calls.
+
+    It is a numba wrapper-address object too, so it can be given where numba expects a
+    first-class function of :data:`SIGNATURE`.
 
     Parameters
     ----------
@@ -64,9 +75,12 @@ class MethodPointer(types.WrapperAddressProtocol):
                 f"reference method {method.name!r} does not compile for the interface "
                 f"kernel(inp, par, state, out) (docs/methods.md): {type(exc).__name__}: "
                 f"{_first_lines(exc)}") from None
+        #: Address of the compiled kernel's C wrapper (what :func:`call_method_at` calls).
+        self.address = int(_get_wrapper_address(method.kernel, SIGNATURE))
+        _BY_ADDRESS[self.address] = method
 
     def __wrapper_address__(self) -> int:
-        return _get_wrapper_address(self.method.kernel, SIGNATURE)
+        return self.address
 
     def signature(self):
         """The numba signature (:data:`SIGNATURE`)."""
@@ -101,15 +115,58 @@ def method_pointer(method: ReferenceMethod) -> MethodPointer:
     return p
 
 
-@njit(cache=True, _nrt=False)
-def _call(fn, inp, par, state, out):
-    fn(inp, par, state, out)
+def method_at(address: int) -> ReferenceMethod | None:
+    """The method whose compiled kernel is at ``address`` (None if unknown).
+
+    Parameters
+    ----------
+    address : int
+        :attr:`MethodPointer.address`.
+
+    Returns
+    -------
+    ReferenceMethod or None
+    """
+    return _BY_ADDRESS.get(int(address))
+
+
+@intrinsic
+def call_method_at(typingctx, address, inp, par, state, out):
+    """Call the method kernel whose C wrapper is at ``address`` (compiled code only).
+
+    ``kernel(inp, par, state, out)`` of :data:`SIGNATURE`: the arguments are passed as the
+    kernel's C wrapper takes them (records by pointer, arrays as their structs), exactly as a
+    call through a numba first-class function of that signature.
+
+    Parameters
+    ----------
+    address : int
+        :attr:`MethodPointer.address` (an ``int64``).
+    inp, par, state, out
+        The kernel's arguments.
+    """
+    sig = types.void(address, inp, par, state, out)
+
+    def codegen(context, builder, signature, args):
+        dmm = context.data_model_manager
+        fnty = ir.FunctionType(dmm.lookup(types.void).get_value_type(),
+                               [dmm.lookup(t).get_value_type() for t in signature.args[1:]])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, args[1:])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 @njit(cache=True, _nrt=False)
-def _call_all(fn, inputs, par, state, out):
+def _call(address, inp, par, state, out):
+    call_method_at(address, inp, par, state, out)
+
+
+@njit(cache=True, _nrt=False)
+def _call_all(address, inputs, par, state, out):
     for i in range(inputs.shape[0]):
-        fn(inputs[i], par, state, out)
+        call_method_at(address, inputs[i], par, state, out)
 
 
 def time_calls(method: ReferenceMethod, inputs: np.ndarray, par: np.ndarray) -> float:
@@ -135,9 +192,9 @@ def time_calls(method: ReferenceMethod, inputs: np.ndarray, par: np.ndarray) -> 
     ptr = method_pointer(method)
     state = np.zeros(method.state_size)
     out = METHOD_OUTPUT.zeros()
-    _call_all(ptr, inputs[:1], par, state, out[0])  # compiled and warm
+    _call_all(ptr.address, inputs[:1], par, state, out[0])  # compiled and warm
     t0 = time.perf_counter()
-    _call_all(ptr, inputs, par, state, out[0])
+    _call_all(ptr.address, inputs, par, state, out[0])
     return (time.perf_counter() - t0) / max(inputs.shape[0], 1)
 
 
@@ -199,7 +256,7 @@ def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
     pbuf[GUARD:GUARD + n_par] = par
     sbuf[GUARD:GUARD + n_st] = state
     out = METHOD_OUTPUT.zeros()
-    _call(ptr, inp[0], pbuf[GUARD:GUARD + n_par], sbuf[GUARD:GUARD + n_st], out[0])
+    _call(ptr.address, inp[0], pbuf[GUARD:GUARD + n_par], sbuf[GUARD:GUARD + n_st], out[0])
     for what, buf, n in (("par", pbuf, n_par), ("state", sbuf, n_st)):
         if np.any(buf[:GUARD] != _CANARY) or np.any(buf[GUARD + n:] != _CANARY):
             raise MethodError(
@@ -274,5 +331,5 @@ def _first_lines(exc: BaseException, n: int = 3) -> str:
 
 
 __all__ = ["FUNCTION_TYPE", "IDLE", "METHOD_INPUT", "MethodError", "MethodPointer", "call_method",
-           "describe_record", "method_pointer", "nonfinite_outputs", "read_outputs",
-           "time_calls"]
+           "call_method_at", "describe_record", "method_at", "method_pointer",
+           "nonfinite_outputs", "read_outputs", "time_calls"]

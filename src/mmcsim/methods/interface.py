@@ -80,7 +80,8 @@ METHOD_INPUT = Record("reference method input", [
     Var("P_ac", "W", "horizontal power request P_{a->c}* (leg a to leg c)"),
     Var("I_dc", "A", "DC additive current references I_sum^kDC* of the controller", (3,)),
     Var("I_max", "A", "allowed AC additive current per phase (RMS) of the limiter", (3,)),
-    Var("U0_max", "V", "bound of |U_diff^0DC| that keeps the arm references in [0, v_Csum]"),
+    Var("U0_max", "V", "bound of the magnitude of U_diff^0DC that keeps the arm references "
+        "in [0, v_Csum]"),
     Var("U0", "V", "U_diff^0DC applied since the last update"),
     _c("Isum_p_prev", "A", "I_sum+ of the last update (zero before the first)"),
     _c("Isum_n_prev", "A", "I_sum- of the last update"),

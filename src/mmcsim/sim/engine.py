@@ -17,7 +17,7 @@ import numpy as np
 from mmcsim import __version__
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
-from mmcsim.methods.compiled import describe_record, nonfinite_outputs
+from mmcsim.methods.compiled import describe_record, method_at, nonfinite_outputs
 from mmcsim.plant.arms import MODELS
 from mmcsim.plant.model import Plant, build_plant
 from mmcsim.plant.params import MMCParams, OperatingPoint
@@ -238,8 +238,9 @@ def run_engine(
         if raise_on_bound:
             raise SimulationError(msg)
     if code == METHOD_FAILED:
-        name = getattr(getattr(ctrl.method, "method", None), "name", "?")
-        bad = nonfinite_outputs(ctrl.m_out[0], getattr(ctrl.method.method, "sets", ()))
+        m = method_at(ctrl.method)
+        name = m.name if m is not None else "?"
+        bad = nonfinite_outputs(ctrl.m_out[0], m.sets if m is not None else ())
         raise MethodFailure(
             f"reference method {name!r} returned a non-finite {', '.join(bad) or 'output'} "
             f"at t = {last[0]:.6f} s; its inputs: {describe_record(ctrl.m_in[0], 40)}")
