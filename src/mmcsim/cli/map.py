@@ -19,8 +19,8 @@ DESCRIPTION = (
     "Draw the fault-survival maps of a sweep folder (results.csv and study.json, checked "
     "before drawing), or run a built-in map study first (--preset)."
 )
-EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n\n"
-          + EXIT_CODES_HELP)
+EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n"
+          "  mmcsim map sweep_out --bound yes --jobs 2\n\n" + EXIT_CODES_HELP)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -50,6 +50,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "<resolution>)")
     p.add_argument("--format", default="png", choices=("png", "pdf", "svg"),
                    help="figure format (default png)")
+    p.add_argument("--bound", default="auto", choices=("auto", "yes", "no"),
+                   help="the physical balance bound on the maps: 'auto' (default) draws it "
+                        "when the folder has bound.csv, 'yes' computes the missing rows first "
+                        "(10-20 s per distinct sag, --jobs workers), 'no' leaves it out")
     add_run_options(p)
     return p
 
@@ -84,6 +88,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         raise ValueError("give the output folder of a sweep, or --preset sequence|bollen")
     check_sweep_folder(folder)
-    for f in make_maps(folder, fmt=args.format):
+    n_jobs = args.jobs if args.jobs else 1
+    for f in make_maps(folder, fmt=args.format, bound=args.bound, n_jobs=n_jobs):
         print(f"wrote {f}")
     return EXIT_OK

@@ -1,4 +1,4 @@
-r"""The physical balance bound: can any controller hold the six arm energies balanced in a sag?
+r"""The physical balance bound: can any controller hold the six arm energies balanced in a sag.
 
 Offline analysis (not in the control loop) of the converter's periodic steady state
 (:mod:`mmcsim.refcalc.balance_model`) over every degree of freedom a half-bridge MMC has once
@@ -44,25 +44,25 @@ from mmcsim.refcalc.balance_model import (
     DOF_ALL,
     DOF_INDEX,
     N_STATE,
-    Z_U0,
-    Z_UZ,
     ArmLimits,
     BalanceModel,
     SteadyState,
     state_from_z,
     steady_state_waveforms,
 )
+from mmcsim.refcalc.balance_relax import NW, Relaxation, svec, unsvec, var_bounds
 
 #: Instants per period of the local (inner) solves and of the relaxation (outer): sampling is
 #: itself a relaxation (fewer constraints), so the outer side stays valid at any resolution;
 #: inner states are certified on :data:`N_VERIFY` instants.
-N_THETA_INNER = 48
+N_THETA_INNER = 64
 N_THETA_OUTER = 24
 N_VERIFY = 2880
 #: Tightening of every normalised limit in the local solves (fraction of V_b, I_b or E_ref,
-#: i.e. 0.64 kV, 2.6 A, 9 kJ for Table II): it covers what a trigonometric polynomial can do
-#: between the 48 instants, so that the fine-grid certification passes.
-INNER_TIGHTEN = 2e-3
+#: i.e. 0.96 kV, 4.0 A, 13 kJ for Table II): it covers what the waveforms can do between the 64
+#: instants (a 400 kV fundamental moves by 0.48 kV within half a step of its peak), so that the
+#: fine-grid certification passes.
+INNER_TIGHTEN = 3e-3
 #: Tolerances of the certification: powers (fraction of S_b = V_b I_b, 0.4 kW for Table II) and
 #: limits (V, A, J).
 CERT_TOL_P = 1e-6
@@ -74,11 +74,11 @@ CERT_TOL_J = 1.0
 MARGIN_ZERO = 1e-4
 #: Polytope refinement: at most this many extra directions per subspace, stop when the inner
 #: and outer margins agree to this fraction or the local solver cannot push the nearest facet.
-MAX_REFINE = 10
+MAX_REFINE = 8
 REFINE_TOL = 1e-3
 #: Constraint screening of the local solves: rows within this normalised slack of the most
 #: active one enter the solve; rounds of re-checking all rows.
-SCREEN = 0.15
+SCREEN = 0.05
 SCREEN_ROUNDS = 5
 #: Cap of the smallest slack maximised by the feasibility solve (it only has to be positive).
 FEAS_CAP = 0.2
@@ -89,7 +89,7 @@ H_BASIS = np.array([[1.0, -1.0, 0.0], [1.0, 1.0, -2.0]]) / np.array([[math.sqrt(
 _DIRS_V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
                    + [[a, b, c] for a in (1, -1) for b in (1, -1) for c in (1, -1)], float)
 _DIRS_V /= np.linalg.norm(_DIRS_V, axis=1)[:, None]
-_DIRS_H = np.array([[math.cos(a), math.sin(a)] for a in np.arange(8) * math.pi / 4])
+_DIRS_H = np.array([[math.cos(a), math.sin(a)] for a in np.arange(6) * math.pi / 3])
 
 STATUS_SURVIVABLE = "survivable"
 STATUS_NOT = "not survivable"
@@ -166,7 +166,7 @@ class _Inner:
                        > 1e-12 * np.abs(model.PV).max()]
         n_rows = model.slacks(np.eye(N_STATE)[0]).size
         self.rms_rows = np.arange(n_rows - 6, n_rows)  # always in: they bound the currents
-        self.box = [(-b, b) for b in _var_bounds(model)[self.free]]
+        self.box = [(-b, b) for b in var_bounds(model)[self.free]]
         PLsum = np.sum(model.PL, axis=0)
         self.keep_sum = bool(np.abs(PLsum[np.ix_(idx, idx)]).max() > 1e-12 * np.abs(
             model.PL).max())
@@ -191,7 +191,6 @@ class _Inner:
         d . P_v, legs zero), ``"h"`` (maximise d . H P_leg, vertical and leg sum zero).
         """
         m = self.m
-        nf = self.free.size
         z = np.asarray(z0, dtype=float).copy()
         g_all = m.slacks(z)
         rows = np.flatnonzero(g_all < SCREEN + (g_all.min() if mode == "feas" else 0.0))
@@ -215,9 +214,8 @@ class _Inner:
             Meq = np.concatenate([m.PV[self.keep_v], m.PL])
 
             def fin(y):
-                g, G = m.slacks_and_jac(self.full(y[:-1]))
-                return g[rows] - y[-1], np.hstack([G[rows][:, self.free],
-                                                   -np.ones((rows.size, 1))])
+                g, G = m.rows_slacks_and_jac(self.full(y[:-1]), rows)
+                return g - y[-1], np.hstack([G[:, self.free], -np.ones((rows.size, 1))])
 
             def feq(y):
                 v, J = self._pw(Meq, y[:-1])
@@ -250,8 +248,8 @@ class _Inner:
             return -v[0], -J[0]
 
         def fin(x):
-            g, G = m.slacks_and_jac(self.full(x))
-            return g[rows] - INNER_TIGHTEN, G[rows][:, self.free]
+            g, G = m.rows_slacks_and_jac(self.full(x), rows)
+            return g - INNER_TIGHTEN, G[:, self.free]
 
         cons = [{"type": "ineq", "fun": lambda x: fin(x)[0], "jac": lambda x: fin(x)[1]}]
         if len(Meq):
@@ -283,268 +281,6 @@ def _certify(z: np.ndarray, ins: tuple, lim: ArmLimits, mode: str) -> tuple[bool
     return bool(ok), {"slack": slack, "P_v": wf["P_v"], "P_leg": wf["P_leg"], "state": st}
 
 
-# ============================================================================ outer (relaxation)
-_IU = [(i, j) for j in range(N_STATE) for i in range(j + 1)]  # Clarabel: upper triangle by columns
-_I = np.array([i for i, _ in _IU])
-_J = np.array([j for _, j in _IU])
-_SC = np.where(_I == _J, 1.0, math.sqrt(2.0))
-_NW = len(_IU)
-_E0 = np.eye(N_STATE)[0]
-
-
-def _svec(M: np.ndarray) -> np.ndarray:
-    return M[..., _I, _J] * _SC
-
-
-def _sym(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return 0.5 * (a[..., :, None] * b[..., None, :] + b[..., :, None] * a[..., None, :])
-
-
-def _lin(v: np.ndarray) -> np.ndarray:
-    """svec functional of the linear form v . z (z = first row of Z, Z_00 = 1)."""
-    return _svec(_sym(np.broadcast_to(_E0, v.shape), v))
-
-
-def _unsvec(w: np.ndarray) -> np.ndarray:
-    Z = np.zeros((N_STATE, N_STATE))
-    Z[_I, _J] = w / _SC
-    Z[_J, _I] = w / _SC
-    return Z
-
-
-def _var_bounds(model: BalanceModel) -> np.ndarray:
-    """A-priori bounds |z_j| <= b_j of every true state (scaled units, docs/theory.md)."""
-    b = np.ones(N_STATE)
-    b[1] = 1.0  # |U0| <= V_b: the mean of both arm voltages is >= 0
-    b[2:4] = 3.0  # |U_z| <= v_max (2/pi)/sqrt2 + |U_d| + |Z| I: 3 V_b is above it for any rating
-    b[4:8] = 1.0 + 0.5 * np.max(np.abs(model.Is)) / model.limits.I_b
-    return b
-
-
-class _Outer:
-    """The lifted relaxation: data built once per sag and degree-of-freedom set.
-
-    Lifted variable :math:`Z \succeq 0` (:math:`Z_{00} = 1`; its first row is the state), and
-    every constraint that a true state :math:`Z = z z^T` satisfies:
-
-    - the limits at the sampled instants: bottom voltage, peak current, energy band (linear in
-      Z), top voltage :math:`u + m_v \le \sqrt{e_{ref} + \kappa E}` (second-order cone),
-      RMS current on the first row (cone) and lifted;
-    - RLT products of bounds that hold: per instant, of the arm voltage's and current's bounds;
-      and all pairwise products of the *factors* — the a-priori variable bounds
-      :math:`b_j \mp z_j \ge 0` and, where the leg powers are held at zero, the leg balance
-      as a band: :math:`P_{leg}^k = 0` makes its linear part equal to the leg's arm losses
-      :math:`\alpha(I_{dc}^2 + |I^k|^2 + |J^k|^2) \in [0, \bar q_k]`.
-    """
-
-    def __init__(self, model: BalanceModel, fixed: list[int]) -> None:
-        self.m = model
-        self.fixed = fixed
-        self.free = [j for j in range(1, N_STATE) if j not in fixed]
-        self.bounds = _var_bounds(model)
-        self.trace_bound = 1.0 + float(np.sum(self.bounds[1:] ** 2))
-        self.lo = -self.bounds.copy()
-        self.hi = self.bounds.copy()
-        self.n_tightened = 0
-        self._build()
-
-    def _build(self) -> None:
-        self._base = self._inequalities()
-        self._legs = self._leg_products()
-
-    def tighten(self, eq: list[np.ndarray], which=(Z_U0, *Z_UZ)) -> None:
-        """Optimisation-based bound tightening of the voltage variables (U_0, U_z).
-
-        Their smallest and largest value over the relaxation with the leg powers at zero
-        replace the a-priori bounds in the products used by the problems that hold the leg
-        powers at zero (feasibility, vertical margins); the others keep the a-priori bounds.
-        Two solves per variable.
-        """
-        for j in which:
-            if j not in self.free:
-                continue
-            e = np.zeros(N_STATE)
-            e[j] = 1.0
-            for sg in (1.0, -1.0):
-                r = self.solve(eq, [0.0] * len(eq), sg * _lin(e))
-                self.n_tightened += 1
-                if r["status"] not in ("Solved", "AlmostSolved"):
-                    continue
-                val = sg * r["obj"]
-                pad = 1e-6 * (1.0 + abs(val))  # the solver's tolerance, outwards
-                if sg > 0:
-                    self.lo[j] = max(self.lo[j], val - pad)
-                else:
-                    self.hi[j] = min(self.hi[j], val + pad)
-        self._build()
-
-    def _factors_bounds(self, tightened: bool = False) -> list[np.ndarray]:
-        lo, hi = (self.lo, self.hi) if tightened else (-self.bounds, self.bounds)
-        f = []
-        for j in self.free:
-            v = np.zeros(N_STATE)
-            v[0], v[j] = -lo[j], 1.0  # z_j - lo_j >= 0
-            w = np.zeros(N_STATE)
-            w[0], w[j] = hi[j], -1.0  # hi_j - z_j >= 0
-            f += [v, w]
-        return f
-
-    def _factors_legs(self) -> list[np.ndarray]:
-        m = self.m
-        lim = m.limits
-        alpha = 2.0 * lim.Z_arm.real * lim.I_b ** 2 / lim.S_b
-        f = []
-        for k in range(3):
-            lin = 2.0 * m.PL[k][0].copy()
-            lin[0] = m.PL[k][0, 0]  # P_leg = lin . z - alpha (D^2 + |I|^2 + |J|^2)
-            qbar = alpha * max(1.0 - 0.25 * abs(m.Is[k] / lim.I_b) ** 2, 0.0)
-            g = -lin
-            g[0] += qbar
-            f += [lin, g]
-        return f
-
-    def _pairs(self, fa: list, fb: list | None = None) -> np.ndarray:
-        rows = []
-        if fb is None:
-            for i in range(len(fa)):
-                for j in range(i, len(fa)):
-                    rows.append(-_svec(_sym(fa[i], fa[j])))
-        else:
-            for a in fa:
-                for b in fb:
-                    rows.append(-_svec(_sym(a, b)))
-        return np.array(rows)
-
-    def _leg_products(self):
-        """Products valid where the leg powers are zero: leg bands, tightened bounds."""
-        fl = self._factors_legs()
-        fb = self._factors_bounds(tightened=True)
-        blocks = [self._pairs(fl), self._pairs(fl, fb)]
-        if self.n_tightened:
-            blocks.append(self._pairs(fb))
-        G = np.vstack(blocks)
-        return G, np.zeros(G.shape[0])
-
-    def _inequalities(self):
-        m = self.m
-        lo_u = m.m_v
-        hi_u = math.sqrt(m.e_ref + m.kappa * m.E_hi) - m.m_v  # u <= v_max - m_v
-        G, h = [], []
-        nt = m.n_theta
-        for q in range(6):
-            a, b, me = m.A[q], m.B[q], _svec(m.ME[q])
-            G += [-_lin(a), _lin(a), _lin(b), -_lin(b), me, -me]
-            h += [np.full(nt, -lo_u), np.full(nt, hi_u), np.full(nt, m.i_pk),
-                  np.full(nt, m.i_pk), np.full(nt, m.E_hi), np.full(nt, -m.E_lo)]
-            G.append(_svec(m.RMS[q].T @ m.RMS[q])[None])  # lifted RMS
-            h.append(np.array([1.0]))
-            au = a.copy()
-            au[:, 0] -= lo_u
-            bu = -a
-            bu[:, 0] += hi_u
-            bp = -b
-            bp[:, 0] += m.i_pk
-            bm = b.copy()
-            bm[:, 0] += m.i_pk
-            for x, y in ((au, bu), (bp, bm), (au, bp), (au, bm), (bu, bp), (bu, bm)):
-                G.append(-_svec(_sym(x, y)))  # products of per-instant bounds (RLT)
-                h.append(np.zeros(nt))
-        fb = self._factors_bounds()
-        G.append(self._pairs(fb))  # products of the variable bounds
-        h.append(np.zeros(len(fb) * (len(fb) + 1) // 2))
-        G = np.vstack(G)
-        h = np.concatenate(h)
-        S, sb = [], []
-        for q in range(6):  # top: u + m_v <= sqrt(e_ref + kappa E) as [y + 1, 2c, y - 1] in SOC
-            me = _svec(m.ME[q])
-            la = _lin(m.A[q])
-            for t in range(nt):
-                S += [-m.kappa * me[t], -2.0 * la[t], -m.kappa * me[t]]
-                sb += [m.e_ref + 1.0, 2.0 * m.m_v, m.e_ref - 1.0]
-        n_top = 6 * nt
-        for q in range(6):  # RMS on the first row
-            S.append(np.zeros(_NW))
-            sb.append(1.0)
-            for r in range(5):
-                S.append(-_lin(m.RMS[q, r]))
-                sb.append(0.0)
-        return G, h, np.array(S), np.array(sb), n_top
-
-    def solve(self, eq: list[np.ndarray], eq_rhs: list[float], q: np.ndarray,
-              legs_zero: bool = True) -> dict:
-        """Minimise q . svec(Z) subject to the relaxation and ``eq`` . svec(Z) = ``eq_rhs``.
-
-        ``legs_zero``: the leg powers are among the equalities (zero), so the leg-band
-        products hold.
-        """
-        import clarabel
-        import scipy.sparse as sp
-
-        G, h, S, sb, n_top = self._base
-        if legs_zero:
-            G = np.vstack([G, self._legs[0]])
-            h = np.concatenate([h, self._legs[1]])
-        E = [_svec(np.outer(_E0, _E0))]
-        eb = [1.0]
-        for j in self.fixed:
-            M = np.zeros((N_STATE, N_STATE))
-            M[j, j] = 1.0
-            E.append(_svec(M))
-            eb.append(0.0)
-        E += list(eq)
-        eb += list(eq_rhs)
-        E = np.array(E)
-        A = sp.vstack([sp.csc_matrix(E), sp.csc_matrix(G), sp.csc_matrix(S),
-                       -sp.identity(_NW, format="csc")]).tocsc()
-        b = np.concatenate([eb, h, sb, np.zeros(_NW)])
-        cones = ([clarabel.ZeroConeT(len(eb)), clarabel.NonnegativeConeT(len(h))]
-                 + [clarabel.SecondOrderConeT(3)] * n_top + [clarabel.SecondOrderConeT(6)] * 6
-                 + [clarabel.PSDTriangleConeT(N_STATE)])
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.max_threads = 1
-        solver = clarabel.DefaultSolver(sp.csc_matrix((_NW, _NW)), np.asarray(q, float), A, b,
-                                        cones, st)
-        r = solver.solve()
-        out = {"status": str(r.status), "x": np.array(r.x), "obj": float(r.obj_val),
-               "iterations": int(r.iterations)}
-        if "Infeasible" in out["status"] and "Dual" not in out["status"]:
-            out["certificate"] = self._check_certificate(A, b, np.array(r.z), len(eb), len(h),
-                                                         n_top)
-        return out
-
-    def _check_certificate(self, A, b, y, n_eq, n_nn, n_top) -> dict:
-        """Check a Farkas certificate of primal infeasibility: y in K*, A^T y = r, b . y < 0.
-
-        For a feasible x, b - A x in K gives y . b >= r . x >= -|r| |x|, and |x| = ||Z||_F <=
-        tr Z <= the a-priori trace bound; so b . y + |r| bound < 0 proves infeasibility.
-        """
-        y = y.copy()
-        o = n_eq
-        y[o:o + n_nn] = np.maximum(y[o:o + n_nn], 0.0)
-        o += n_nn
-        for size, count in ((3, n_top), (6, 6)):
-            for _ in range(count):
-                t, v = y[o], y[o + 1:o + size]
-                nv = np.linalg.norm(v)
-                if nv > t:  # project onto the second-order cone
-                    if nv <= -t:
-                        y[o:o + size] = 0.0
-                    else:
-                        c = 0.5 * (t + nv)
-                        y[o] = c
-                        y[o + 1:o + size] = c * v / nv
-                o += size
-        W = _unsvec(y[o:o + _NW])
-        ev, V = np.linalg.eigh(W)
-        y[o:o + _NW] = _svec((V * np.maximum(ev, 0.0)) @ V.T)
-        r = A.T @ y
-        val = float(b @ y + np.linalg.norm(r) * self.trace_bound)
-        scale = float(np.max(np.abs(y))) or 1.0
-        return {"proven": val < 0.0, "value": val / scale, "b_y": float(b @ y) / scale,
-                "residual": float(np.linalg.norm(r)) / scale}
-
-
 # ============================================================================ margins
 def _hull_facets(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Unit outward normals and offsets (distance of 0, negative outside) of the hull's facets."""
@@ -564,33 +300,38 @@ def _flat_normal(pts: np.ndarray) -> np.ndarray:
     return np.linalg.svd(c)[2][-1]
 
 
-def _margin(dim: int, dirs0: np.ndarray, support_inner, support_outer, n_outer: int = 3):
-    """Inradius about 0 of the hull of achievable powers: (inner, outer, info)."""
-    pts, used = [], []
+def _margin_inner(dim: int, dirs0: np.ndarray, support,
+                  refine: int = MAX_REFINE) -> tuple[float, list, dict]:
+    """Inradius about 0 of the hull of certified achievable powers, refined at the nearest facet.
+
+    Returns
+    -------
+    (float, list of ndarray, dict)
+        The inner margin (scaled; 0 for a flat hull, -inf without points), the outward
+        normals of the nearest facets (nearest first: the directions where the outer bound is
+        evaluated) and counts.
+    """
+    pts, n_dirs = [], 0
     for d in dirs0:
-        p = support_inner(d)
-        used.append(d)
+        p = support(d)
+        n_dirs += 1
         if p is not None:
             pts.append(p)
-    r_in, nrm = -math.inf, None
-    for _ in range(MAX_REFINE):
+    for _ in range(refine):
         P = np.array(pts) if pts else np.zeros((0, dim))
         fac = _hull_facets(P) if len(P) > dim else None
         if fac is None:
             if len(P) == 0:
                 break
             d = _flat_normal(P) if len(P) > 1 else -P[0] / (np.linalg.norm(P[0]) or 1.0)
-            cand = [d, -d]
-            r_in = 0.0
+            cand, r_in = [d, -d], 0.0
         else:
-            normals, offs = fac
-            i = int(np.argmin(offs))
-            r_in, nrm = float(offs[i]), normals[i]
-            cand = [nrm]
+            i = int(np.argmin(fac[1]))
+            cand, r_in = [fac[0][i]], float(fac[1][i])
         grew = False
         for d in cand:
-            p = support_inner(d)
-            used.append(d)
+            p = support(d)
+            n_dirs += 1
             if p is not None and (fac is None or float(d @ p) > r_in + REFINE_TOL * max(
                     abs(r_in), 1e-3)):
                 pts.append(p)
@@ -600,28 +341,20 @@ def _margin(dim: int, dirs0: np.ndarray, support_inner, support_outer, n_outer: 
     P = np.array(pts) if pts else np.zeros((0, dim))
     fac = _hull_facets(P) if len(P) > dim else None
     if fac is None:
-        r_in = 0.0 if len(P) else -math.inf
-        outer_dirs = [_flat_normal(P)] if len(P) > 1 else list(dirs0[:2])
-        outer_dirs += [-outer_dirs[0]]
-    else:
-        normals, offs = fac
-        order = np.argsort(offs)
-        r_in = float(offs[order[0]])
-        outer_dirs = [normals[i] for i in order[:n_outer]]
-    h_out = [support_outer(d) for d in outer_dirs]
-    h_out = [h for h in h_out if h is not None]
-    r_out = min(h_out) if h_out else math.nan
-    wi = 0 if fac is None else int(np.argmin(fac[1]))
-    weakest = outer_dirs[0] if fac is None else fac[0][wi]
-    return r_in, r_out, {"points": len(pts), "directions": len(used),
-                         "weakest": [float(v) for v in weakest]}
+        if len(P) == 0:
+            return -math.inf, [dirs0[0]], {"points": 0, "directions": n_dirs}
+        d = _flat_normal(P) if len(P) > 1 else dirs0[0]
+        return 0.0, [d, -d], {"points": len(P), "directions": n_dirs}
+    order = np.argsort(fac[1])
+    return float(fac[1][order[0]]), [fac[0][i] for i in order], {
+        "points": len(P), "directions": n_dirs}
 
 
 # ============================================================================ entry point
 def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, par: np.ndarray,
-                  dof: tuple = DOF_ALL, margins: bool = True, starts: int = 3,
-                  seed: int = 0) -> BalanceBound:
-    r"""Can the six arm energies be held balanced at this operating point, and with what margin?
+                  dof: tuple = DOF_ALL, margins: bool = True, outer_budget: int = 8,
+                  refine: int = MAX_REFINE, starts: int = 3, seed: int = 0) -> BalanceBound:
+    r"""Whether the six arm energies can be held balanced at an operating point, with margins.
 
     Parameters
     ----------
@@ -637,7 +370,15 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
         ``DOF_METHODS`` for those Methods 0-5 use; ``DOF_NONE`` for DC currents only). ``"Idc"``
         is always needed (it carries the legs' power).
     margins : bool
-        Compute the margins (about 40 solves); False: only the balanced steady state.
+        Compute the margins (about 40 local solves and the outer bounds); False: only the
+        balanced steady state (the status is then "survivable" only if a certified state
+        exists and some degree of freedom moves every vertical power, see the notes).
+    outer_budget : int
+        Relaxations per margin for the outer bound's branch-and-bound (in addition to the
+        bound tightening); 0: the outer margins are not computed.
+    refine : int
+        Directions added to the inner polytope at its nearest facet (per subspace); 0: the
+        inner margin of the initial 14 vertical and 6 horizontal directions.
     starts : int
         Starting points of the local feasibility solve.
     seed : int
@@ -657,7 +398,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     if bad or "Idc" not in dof:
         raise ValueError(f"parameter 'dof' = {dof!r} is not allowed: a subset of "
                          f"{list(DOF_INDEX)} that contains 'Idc'")
-    vals = [complex(v) for v in (Ud_p, Ud_n, Is_p, Is_n)]
+    vals = tuple(complex(v) for v in (Ud_p, Ud_n, Is_p, Is_n))
     if not all(math.isfinite(v.real) and math.isfinite(v.imag) for v in vals):
         raise ValueError(f"phasors {vals!r} are not allowed: must be finite")
     lim = ArmLimits.from_headroom_params(par)
@@ -665,107 +406,113 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     fixed = [j for j in range(1, N_STATE) if j not in free]
     mi = BalanceModel(*vals, lim, N_THETA_INNER)
     inner = _Inner(mi, free)
-    ins = tuple(vals)
-    info: dict = {"solves_inner": 0, "solves_outer": 0}
+    info: dict = {"solves_inner": 0}
     rng = np.random.default_rng(seed)
+    relax: Relaxation | None = None
 
-    # --- balanced steady state: inner
+    def get_relax() -> Relaxation:
+        nonlocal relax
+        if relax is None:
+            relax = Relaxation(BalanceModel(*vals, lim, N_THETA_OUTER), fixed)
+        return relax
+
+    # --- balanced steady state: inner, then outer
     z_start = np.zeros(N_STATE)
     z_start[0] = 1.0
-    P_ac = np.real(mi.Ud * np.conj(mi.Is))  # each leg's DC current carries its AC power
-    z_start[8:11] = P_ac / lim.U_dc / lim.I_b
-    best, best_g = None, -math.inf
-    for s in range(max(1, starts)):
-        z0 = z_start.copy()
-        if s > 0:
-            z0[free] += 0.05 * rng.standard_normal(len(free))
-        z = inner.solve(z0, "feas")
-        info["solves_inner"] += 1
-        if z is None:
-            continue
-        gmin = float(mi.slacks(z).min())
-        if gmin > best_g:
-            best, best_g = z, gmin
-        if gmin > 10 * INNER_TIGHTEN:
-            break
-    feasible: bool | None = None
-    state, slack = None, {}
-    if best is not None:
-        ok, cert = _certify(best, ins, lim, "feas")
-        if ok:
-            feasible, state, slack = True, cert["state"], cert["slack"]
-    info["inner_min_slack"] = best_g
+    z_start[8:11] = np.real(mi.Ud * np.conj(mi.Is)) / lim.U_dc / lim.I_b  # legs' AC power
+    starts_z = [z_start] + [z_start + np.where(np.isin(np.arange(N_STATE), free), 0.05, 0.0)
+                            * rng.standard_normal(N_STATE) for _ in range(max(starts, 1) - 1)]
+    feasible, state, slack, best, best_g = None, None, {}, None, -math.inf
 
-    outer = None
+    def try_inner(z0s) -> None:
+        nonlocal feasible, state, slack, best, best_g
+        for z0 in z0s:
+            z = inner.solve(z0, "feas")
+            info["solves_inner"] += 1
+            if z is None:
+                continue
+            g = float(mi.slacks(z).min())
+            ok, cert = _certify(z, vals, lim, "feas")
+            if ok and (feasible is None or g > best_g):
+                feasible, state, slack, best, best_g = True, cert["state"], cert["slack"], z, g
+            if feasible and g > 10 * INNER_TIGHTEN:
+                return
+
+    try_inner(starts_z)
     if feasible is None:
-        mo = BalanceModel(*vals, lim, N_THETA_OUTER)
-        outer = _Outer(mo, fixed)
-        r = outer.solve(list(_svec(mo.PV)) + list(_svec(mo.PL)), [0.0] * 6, np.zeros(_NW))
-        info["solves_outer"] += 1
+        rx = get_relax()
+        mo = rx.m
+        eq_all = list(svec(mo.PV)) + list(svec(mo.PL))
+        r = rx.solve(eq_all, np.zeros(NW), legs_zero=True)
         info["outer_feasibility"] = r["status"]
-        if "certificate" in r:
-            info["certificate"] = r["certificate"]
-            if r["certificate"]["proven"]:
+        if r.get("certificate", {}).get("proven"):
+            feasible = False
+        else:
+            box = rx.tighten(eq_all, legs_zero=True)
+            proven, bi = rx.bnb_infeasible(eq_all, box, legs_zero=True, budget=16)
+            info["outer_bnb"] = bi
+            if proven:
                 feasible = False
+            elif r["status"] in ("Solved", "AlmostSolved"):
+                z0 = unsvec(r["x"])[0].copy()
+                z0[fixed] = 0.0
+                try_inner([z0])
+    if relax is not None:
+        info["solves_outer"] = relax.solves
+    no_vertical = not any(d in dof for d in ("I", "U0", "Uz"))  # P_v identically zero
     if feasible is not True or not margins:
-        status = STATUS_NOT if feasible is False else (
-            STATUS_UNDECIDED if feasible is None else STATUS_SURVIVABLE)
-        if feasible is True and not margins:
-            status = STATUS_UNDECIDED if not margins else status
+        status = STATUS_NOT if feasible is False else STATUS_UNDECIDED
+        mv = (math.nan, math.nan)
+        if feasible is True and no_vertical:
+            status, mv = STATUS_NOT, (0.0, 0.0)
+        elif feasible is True:
             info["note"] = "margins not computed"
-        return BalanceBound(status, feasible, state=state, slack=slack, dof=dof, info=info)
+        return BalanceBound(status, feasible, margin_v=mv, state=state, slack=slack, dof=dof,
+                            info=info)
 
-    # --- margins
-    if outer is None:
-        mo = BalanceModel(*vals, lim, N_THETA_OUTER)
-        outer = _Outer(mo, fixed)
-    mo = outer.m
-    outer.tighten(list(_svec(mo.PL)))
-    info["solves_outer"] += outer.n_tightened
-    info["bounds_U0_Uz"] = [[float(outer.lo[j]), float(outer.hi[j])] for j in (Z_U0, *Z_UZ)]
-    z_bal = best
+    # --- margins: inner polytope, outer at its nearest facets
     Sb = lim.S_b
-    cache: dict = {"v": [z_bal], "h": [z_bal]}
+    z_bal = best
+    cache: dict = {"v": [], "h": []}  # (direction, certified state) of earlier solves
 
-    def sup_inner(mode):
+    def support(mode):
         def f(d):
-            bestv, bestp = -math.inf, None
-            for z0 in ([cache[mode][-1]] if len(cache[mode]) > 1 else []) + [z_bal]:
-                z = inner.solve(z0, mode, np.asarray(d, float))
+            d = np.asarray(d, float)
+            near = max(cache[mode], key=lambda c: float(c[0] @ d), default=None)
+            tried = ([near[1]] if near is not None else []) + [z_bal]
+            for z0 in tried:
+                z = inner.solve(z0, mode, d)
                 info["solves_inner"] += 1
                 if z is None:
                     continue
-                ok, cert = _certify(z, ins, lim, mode)
-                if not ok:
-                    continue
-                p = cert["P_v"] if mode == "v" else H_BASIS @ cert["P_leg"]
-                val = float(np.asarray(d) @ p)
-                if val > bestv:
-                    bestv, bestp, bz = val, p / Sb, z
-            if bestp is not None:
-                cache[mode].append(bz)
-            return bestp
+                ok, cert = _certify(z, vals, lim, mode)
+                if ok:
+                    cache[mode].append((d, z))
+                    p = cert["P_v"] if mode == "v" else H_BASIS @ cert["P_leg"]
+                    return p / Sb
+            return None
         return f
 
-    def sup_outer(mode):
-        def f(d):
-            d = np.asarray(d, float)
-            if mode == "v":
-                eq = list(_svec(mo.PL))
-                qv = -(d @ _svec(mo.PV))
-            else:
-                eq = list(_svec(mo.PV)) + [_svec(np.sum(mo.PL, axis=0))]
-                qv = -((d @ H_BASIS) @ _svec(mo.PL))
-            r = outer.solve(eq, [0.0] * len(eq), qv, legs_zero=(mode == "v"))
-            info["solves_outer"] += 1
-            if r["status"] not in ("Solved", "AlmostSolved"):
-                return None
-            return -r["obj"]
-        return f
-
-    v_in, v_out, v_info = _margin(3, _DIRS_V, sup_inner("v"), sup_outer("v"))
-    h_in, h_out, h_info = _margin(2, _DIRS_H, sup_inner("h"), sup_outer("h"))
-    info["vertical"], info["horizontal"] = v_info, h_info
+    if not no_vertical:
+        v_in, v_dirs, v_info = _margin_inner(3, _DIRS_V, support("v"), refine)
+    else:  # nothing moves a vertical power: P_v is identically zero
+        v_in, v_dirs, v_info = 0.0, [], {"points": 0, "directions": 0, "zero": True}
+    h_in, h_dirs, h_info = _margin_inner(2, _DIRS_H, support("h"), refine)
+    v_out = h_out = math.nan
+    if outer_budget > 0:
+        rx = get_relax()
+        mo = rx.m
+        eq_v = list(svec(mo.PL))
+        eq_h = list(svec(mo.PV)) + [svec(np.sum(mo.PL, axis=0))]
+        box_v = rx.tighten(eq_v, legs_zero=True) if v_dirs else None
+        box_h = rx.tighten(eq_h)
+        v_out = (0.0 if not v_dirs else _outer_margin(
+            rx, eq_v, lambda d: -(d @ svec(mo.PV)), v_dirs, box_v, True, outer_budget, v_in))
+        h_out = _outer_margin(rx, eq_h, lambda d: -((d @ H_BASIS) @ svec(mo.PL)), h_dirs,
+                              box_h, False, outer_budget, h_in)
+        info["solves_outer"] = rx.solves
+    info["vertical"] = {**v_info, "weakest": [float(x) for x in v_dirs[0]] if v_dirs else []}
+    info["horizontal"] = {**h_info, "weakest": [float(x) for x in h_dirs[0]]}
     mv = (max(v_in, 0.0) * Sb, max(v_out, 0.0) * Sb if math.isfinite(v_out) else math.nan)
     mh = (max(h_in, 0.0) * Sb, max(h_out, 0.0) * Sb if math.isfinite(h_out) else math.nan)
     zero = MARGIN_ZERO * Sb
@@ -776,3 +523,20 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     else:
         status = STATUS_UNDECIDED
     return BalanceBound(status, feasible, mv, mh, state, slack, dof, info)
+
+
+def _outer_margin(rx: Relaxation, eq, qfun, dirs, box, legs_zero, budget, r_in) -> float:
+    """Smallest outer support value over the inner hull's nearest facet normals.
+
+    The nearest one gets the branch-and-bound budget, the next two one relaxation each; any
+    direction's support value bounds the inradius, so their minimum does.
+    """
+    vals = []
+    for i, d in enumerate(dirs[:3]):
+        d = np.asarray(d, float)
+        if i == 0:
+            ub, _ = rx.bnb_max(eq, qfun(d), box, legs_zero, budget, target=r_in)
+        else:
+            ub, _ = rx.bnb_max(eq, qfun(d), box, legs_zero, 1)
+        vals.append(ub)
+    return float(min(vals)) if vals else math.nan

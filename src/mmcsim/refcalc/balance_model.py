@@ -397,6 +397,72 @@ class BalanceModel:
         """
         return self.slacks_and_jac(z)[0]
 
+    def rows_slacks_and_jac(self, z: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+        """:meth:`slacks_and_jac` of the rows ``rows`` only (same values, less work).
+
+        Parameters
+        ----------
+        z : ndarray, shape (N_STATE,)
+        rows : ndarray of int
+            Row indices of :meth:`slacks`.
+
+        Returns
+        -------
+        (g, G) : ndarray of shape (len(rows),) and (len(rows), N_STATE)
+        """
+        rows = np.asarray(rows, dtype=int)
+        nb = 6 * self.n_theta
+        kind = np.minimum(rows // nb, 5)
+        pos = np.where(kind < 5, rows % nb, rows - 5 * nb)
+        g = np.empty(rows.size)
+        G = np.empty((rows.size, N_STATE))
+        A = self.A.reshape(nb, N_STATE)
+        B = self.B.reshape(nb, N_STATE)
+        ME = self.ME.reshape(nb, N_STATE, N_STATE)
+        sel = kind == 0
+        if sel.any():
+            a = A[pos[sel]]
+            g[sel] = a @ z - self.m_v
+            G[sel] = a
+        sel = kind == 2
+        if sel.any():
+            b = B[pos[sel]]
+            i = b @ z
+            sgn = np.where(i >= 0.0, 1.0, -1.0)
+            g[sel] = self.i_pk - np.abs(i)
+            G[sel] = -sgn[:, None] * b
+        sel = np.isin(kind, (1, 3, 4))
+        if sel.any():
+            p = pos[sel]
+            MEz = ME[p] @ z
+            E = MEz @ z
+            k = kind[sel]
+            gg = np.empty(p.size)
+            GG = np.empty((p.size, N_STATE))
+            t = k == 1
+            if t.any():
+                e = self.e_ref + self.kappa * E[t]
+                root = np.sqrt(np.maximum(e, 1e-12))
+                a = A[p[t]]
+                gg[t] = root - a @ z - self.m_v
+                GG[t] = (self.kappa / root)[:, None] * MEz[t] - a
+            t = k == 3
+            gg[t] = (self.E_hi - E[t]) / self.E_scale
+            GG[t] = -2.0 * MEz[t] / self.E_scale
+            t = k == 4
+            gg[t] = (E[t] - self.E_lo) / self.E_scale
+            GG[t] = 2.0 * MEz[t] / self.E_scale
+            g[sel] = gg
+            G[sel] = GG
+        sel = kind == 5
+        if sel.any():
+            q = pos[sel]
+            r = np.einsum("qaj,j->qa", self.RMS[q], z)
+            g[sel] = 1.0 - np.sum(r * r, axis=1)
+            G[sel] = -2.0 * np.einsum("qa,qaj->qj", r, self.RMS[q])
+        return g, G
+
     def slacks_and_jac(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`slacks` and their gradients with respect to ``z``.
 

@@ -138,7 +138,7 @@ def _trip_cmap():
     return ListedColormap(colormaps["Reds_r"](np.linspace(0.0, 0.62, 256)), name="trips")
 
 
-def _legend_handles():
+def _legend_handles(bound: bool = False):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -152,7 +152,56 @@ def _legend_handles():
           Line2D([], [], ls="none", marker="D", ms=6, mfc="cyan", mec="black",
                  label="internal singular sag (eq. int_sing)"),
           Line2D([], [], color="red", lw=1.2, label="outline of tripped runs (conditioning)")]
+    if bound:
+        h += [Line2D([], [], color="black", lw=2.0, label="physical bound: not survivable "
+                     "beyond (all degrees of freedom)"),
+              Line2D([], [], color="black", lw=1.4, ls="--", label="bound with Methods 0-5's "
+                     "degrees of freedom (I+-, I_dc, U_diff^0DC)")]
     return h
+
+
+def _bound_grid(df, xkey: str, ykey: str, xs: list, ys: list, dof: str) -> np.ndarray | None:
+    """1 where the bound over ``dof`` calls a point not survivable, 0 survivable, NaN unknown."""
+    col = f"{dof}_status"
+    if df is None or col not in df:
+        return None
+    g = np.full((len(ys), len(xs)), np.nan)
+    xi = {x: i for i, x in enumerate(xs)}
+    yi = {y: i for i, y in enumerate(ys)}
+    for _, r in df.iterrows():
+        i, j = yi.get(r[ykey]), xi.get(r[xkey])
+        if i is None or j is None or not isinstance(r[col], str):
+            continue
+        g[i, j] = {"survivable": 0.0, "not survivable": 1.0}.get(r[col], np.nan)
+    return g
+
+
+def _bound_text(df) -> str:
+    """Title line: survivable points of the physical bound and of the Methods' DOF bound."""
+    if df is None or "all_status" not in df:
+        return ""
+    one = df.drop_duplicates("index") if "control.method" not in df else df[
+        df["control.method"] == df["control.method"].iloc[0]]
+    n = len(one)
+    parts = []
+    for dof, label in (("all", "physical bound"), ("methods", "Methods 0-5's DOF")):
+        col = f"{dof}_status"
+        if col in one:
+            parts.append(f"{label}: {int((one[col] == 'survivable').sum())} of {n} points "
+                         "survivable")
+    return "\n" + "; ".join(parts)
+
+
+def _outline_polar(ax, grid, angles, ratios, **kw) -> None:
+    if grid is None:
+        return
+    g = np.nan_to_num(grid, nan=0.0)
+    if not g.any() or g.all() or len(ratios) < 2 or len(angles) < 2:
+        return
+    tc = np.radians(np.array(list(angles) + [angles[0] + 360.0]))
+    gg = np.concatenate([g, g[:, :1]], axis=1)
+    TC, RC = np.meshgrid(tc, np.array(ratios))
+    ax.contour(TC, RC, gg, levels=[0.5], colors="black", **kw)
 
 
 def _study_info(out_dir: Path) -> dict:
@@ -221,7 +270,7 @@ def _mark_polar(ax, pts, rmax):
 
 
 def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex | None,
-                    n_fine: int = 121) -> Path:
+                    n_fine: int = 121, bound=None) -> Path:
     """Polar survival maps over (``|U-|/|U+|``, angle of U- to U+), conditioning beside.
 
     Parameters
@@ -238,6 +287,9 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
         The slice's prescribed FRT current.
     n_fine : int
         Resolution of the conditioning grid per axis.
+    bound : pandas.DataFrame, optional
+        The slice's rows with the bound columns (:func:`mmcsim.sweep.bound.bound_rows`): its
+        boundaries are drawn on every panel and its counts added to the title.
 
     Returns
     -------
@@ -271,6 +323,10 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
     Ug_n = u_pos * RF * np.exp(1j * AF)
     Is = controller_current(np.abs(Ug_p), P, Q, i_lim, i_s)
     pts = singular_points(u_pos, i_s)
+    bsel = None if bound is None else (bound[bound["control.method"] == methods[0]]
+                                       if "control.method" in bound else bound)
+    b_all = _bound_grid(bsel, "neg_angle_deg", "neg_ratio", angles, ratios, "all")
+    b_met = _bound_grid(bsel, "neg_angle_deg", "neg_ratio", angles, ratios, "methods")
     fig, figs, axes, pairs = _panel_grid(len(methods), polar=True, wide=False)
     mesh = cmesh = None
     for k, m in enumerate(methods):
@@ -287,6 +343,9 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
             tt = np.concatenate([trip, trip[:, :1]], axis=1)
             TC, RC = np.meshgrid(tc, np.array(ratios))
             axc.contour(TC, RC, tt, levels=[0.5], colors="red", linewidths=1.2)
+        for ax in (axm, axc):
+            _outline_polar(ax, b_all, angles, ratios, linewidths=2.0)
+            _outline_polar(ax, b_met, angles, ratios, linewidths=1.4, linestyles="--")
         for ax, ttl in ((axm, f"Method {m}: outcome"), (axc, f"Method {m}: conditioning")):
             _mark_polar(ax, pts, rmax)
             ax.set_ylim(0, rmax)
@@ -299,8 +358,8 @@ def sequence_figure(df, info: dict, title_extra: str, path: Path, i_s: complex |
     i_txt = "P/Q references" if i_s is None else f"{_fmt_c(complex(i_s))} pu (prescribed)"
     _finish(figs, mesh, cmesh, info,
             f"survival map over U-/U+ (radius |U-|/|U+|, angle of U- relative to U+)\n"
-            f"|U+| = {u_pos:.3g} pu, fault-ride-through current I_s+ = {i_txt}{title_extra}",
-            clear)
+            f"|U+| = {u_pos:.3g} pu, fault-ride-through current I_s+ = {i_txt}{title_extra}"
+            f"{_bound_text(bsel)}", clear, bound=bsel is not None)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -314,7 +373,7 @@ def _base_sag_upos(base: dict) -> complex:
     return sag.sequence_pu()[0] if sag is not None else 1 + 0j
 
 
-def _finish(figs, mesh, cmesh, info, title, clear: float) -> None:
+def _finish(figs, mesh, cmesh, info, title, clear: float, bound: bool = False) -> None:
     top, bottom = figs
     slots = bottom.subplots(1, 3, gridspec_kw={"width_ratios": [1.0, 1.25, 1.0]})
     for ax in slots:
@@ -327,13 +386,13 @@ def _finish(figs, mesh, cmesh, info, title, clear: float) -> None:
     cb2 = bottom.colorbar(cmesh, cax=cax2, orientation="horizontal", extend="min")
     cb2.set_label("log10(sigma_min / sigma_max) of the method's matrix (dark: near-singular)",
                   fontsize=9)
-    slots[1].legend(handles=_legend_handles(), loc="center", ncol=2, fontsize=8,
+    slots[1].legend(handles=_legend_handles(bound), loc="center", ncol=2, fontsize=8,
                     frameon=False)
     top.suptitle(f"{info['name']}: {title}", fontsize=10)
 
 
 def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
-                  n_fine: int = 201) -> Path:
+                  n_fine: int = 201, bound=None) -> Path:
     """Survival maps over (retained voltage V, symmetric phase) for one Bollen sag type.
 
     Parameters
@@ -350,6 +409,9 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
         Figure file.
     n_fine : int
         Resolution of the conditioning grid in V.
+    bound : pandas.DataFrame, optional
+        The slice's rows with the bound columns: cells the bound calls not survivable are
+        outlined in black (solid: all degrees of freedom; dashed: Methods 0-5's).
 
     Returns
     -------
@@ -378,6 +440,12 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
         for j, v in enumerate(vf):
             up[i, j], un[i, j], _ = BollenSag(sag_type, float(v), ph).sequence_pu()
     Is = controller_current(np.abs(up), P, Q, i_lim)
+    bsel = None if bound is None else (bound[bound["control.method"] == methods[0]]
+                                       if "control.method" in bound else bound)
+    if bsel is not None and "fault.phase" not in bsel:
+        bsel = bsel.assign(**{"fault.phase": phases[0]})
+    b_all = _bound_grid(bsel, "fault.V", "fault.phase", Vs, phases, "all")
+    b_met = _bound_grid(bsel, "fault.V", "fault.phase", Vs, phases, "methods")
     fig, figs, axes, pairs = _panel_grid(len(methods), polar=False, wide=len(phases) <= 3)
     mesh = cmesh = None
     singular = sag_type in "CDEFG"
@@ -399,6 +467,15 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
                 for j in range(len(Vs)):
                     if row[j]:
                         axc.add_patch(_rect(v_e[j], i - 0.5, v_e[j + 1] - v_e[j], 1.0))
+        for grid, ls, lw in ((b_all, "-", 2.0), (b_met, "--", 1.4)):
+            if grid is None:
+                continue
+            for i in range(len(phases)):
+                for j in range(len(Vs)):
+                    if grid[i, j] == 1.0:
+                        for ax in (axm, axc):
+                            ax.add_patch(_rect(v_e[j], i - 0.5, v_e[j + 1] - v_e[j], 1.0,
+                                               color="black", ls=ls, lw=lw))
         for ax, ttl in ((axm, f"Method {m}: outcome"), (axc, f"Method {m}: conditioning")):
             if singular:
                 ax.plot(np.zeros(len(phases)), np.arange(len(phases)), "X", ms=9, mfc="white",
@@ -415,7 +492,8 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
             axes[k // pairs, 2 * (k % pairs) + j].set_axis_off()
     _finish(figs, mesh, cmesh, info,
             f"survival map, Bollen type {sag_type} sags over (V, symmetric phase)\n"
-            f"I_s+ from the P/Q references{title_extra}", clear)
+            f"I_s+ from the P/Q references{title_extra}{_bound_text(bsel)}", clear,
+            bound=bsel is not None)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -426,10 +504,10 @@ def _fmt_c(z: complex) -> str:
     return f"{z.real:.4g}" if abs(z.imag) < 1e-3 * abs(z) else f"{z.real:.4g}{z.imag:+.4g}j"
 
 
-def _rect(x, y, w, h):
+def _rect(x, y, w, h, color="red", ls="-", lw=1.0):
     from matplotlib.patches import Rectangle
 
-    return Rectangle((x, y), w, h, fill=False, ec="red", lw=1.0)
+    return Rectangle((x, y), w, h, fill=False, ec=color, ls=ls, lw=lw)
 
 
 def _parse_complex(v: Any) -> complex | None:
@@ -447,7 +525,7 @@ def _parse_complex(v: Any) -> complex | None:
 
 
 def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
-              fmt: str = "png") -> list[Path]:
+              fmt: str = "png", bound: str = "auto", n_jobs: int = 1) -> list[Path]:
     """Draw the survival maps of a finished (or partial) sweep.
 
     Parameters
@@ -458,11 +536,18 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
         Where figures go (default ``out_dir``).
     fmt : str
         Figure format (``png``, ``pdf``, ``svg``).
+    bound : {"auto", "yes", "no"}
+        The physical balance bound (:mod:`mmcsim.sweep.bound`): ``"auto"`` draws it when the
+        folder has its table (``bound.csv``), ``"yes"`` computes the missing rows first (about
+        10-20 s per distinct sag), ``"no"`` leaves it out.
+    n_jobs : int
+        Workers for computing the bound table.
 
     Returns
     -------
     list of Path
-        The figures, then ``map_summary.csv`` (outcome counts per method and slice).
+        The figures, then ``map_summary.csv`` (outcome counts per method and slice; with the
+        bound also the survivable points and each method's share of them).
     """
     import matplotlib
 
@@ -471,8 +556,16 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
 
     out_dir = Path(out_dir)
     fig_dir = Path(fig_dir) if fig_dir is not None else out_dir
+    if bound not in ("auto", "yes", "no"):
+        raise ValueError(f"parameter 'bound' = {bound!r} is not allowed: must be 'auto', "
+                         "'yes' or 'no'")
     info = _study_info(out_dir)
     df = load_results(out_dir)
+    bdf = None
+    if bound != "no":
+        from mmcsim.sweep.bound import bound_rows
+
+        bdf = bound_rows(out_dir, compute=(bound == "yes"), n_jobs=n_jobs)
     axes = list(info["axes"])
     kind = map_kind(axes)
     map_axes = {"sequence": ["neg_ratio", "neg_angle_deg"],
@@ -481,10 +574,13 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
             and len(info["axes"][a]) > 1]
     fixed = {a: v[0] for a, v in info["axes"].items() if a not in map_axes
              and a != "control.method" and len(v) == 1}
-    if "fault.sag_type" in df:
-        df["fault.sag_type"] = df["fault.sag_type"].astype(str)
-    if "fault.phase" in df:
-        df["fault.phase"] = df["fault.phase"].astype(str)
+    for frame in (df, bdf):
+        if frame is None:
+            continue
+        if "fault.sag_type" in frame:
+            frame["fault.sag_type"] = frame["fault.sag_type"].astype(str)
+        if "fault.phase" in frame:
+            frame["fault.phase"] = frame["fault.phase"].astype(str)
     groups = [((), df)] if not rest else list(df.groupby(rest, sort=False))
     if len(groups) > MAX_FIGURES:
         raise ValueError(f"{len(groups)} slices of the axes {rest} would give more than "
@@ -503,25 +599,41 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
             i_s = _parse_complex(vals_all["frt_current"]) if "frt_current" in vals_all else (
                 complex(*info["base"]["fault"]["i_s_pos"])
                 if "i_s_pos" in info["base"]["fault"] else None)
-            slices = [("", sub)]
-            for _, s in slices:
-                written.append(sequence_figure(s, info, extra, fig_dir / f"map_sequence{tag}."
-                                               f"{fmt}", i_s))
+            bsub = None if bdf is None else bdf[bdf["index"].isin(sub["index"])]
+            written.append(sequence_figure(sub, info, extra, fig_dir / f"map_sequence{tag}."
+                                           f"{fmt}", i_s, bound=bsub))
         else:
             types = sorted(sub["fault.sag_type"].unique()) if "fault.sag_type" in sub else [
                 info["base"]["fault"]["sag_type"]]
             for t in types:
                 s = sub[sub["fault.sag_type"] == t] if "fault.sag_type" in sub else sub
+                bsub = None if bdf is None else bdf[bdf["index"].isin(s["index"])]
                 written.append(vphase_figure(s, info, t, extra,
-                                             fig_dir / f"map_V_phase_{t}{tag}.{fmt}"))
+                                             fig_dir / f"map_V_phase_{t}{tag}.{fmt}",
+                                             bound=bsub))
         meth = sub["control.method"] if "control.method" in sub else None
+        bsub = None if bdf is None else bdf[bdf["index"].isin(sub["index"])]
+        fr = {}
+        if bsub is not None:
+            from mmcsim.sweep.bound import method_fractions
+
+            fr = {d["method"]: d for d in method_fractions(bsub)}
         for m, s in (sub.groupby(meth) if meth is not None else [(info["base"]["control"][
                 "method"], sub)]):
             cnt = s["outcome"].value_counts()
-            summary.append({**vals, "method": m, "runs": len(s),
-                            **{o: int(cnt.get(o, 0)) for o in OUTCOMES},
-                            "median_trip_delay_s": float(np.nanmedian(s["trip_delay_s"]))
-                            if (s["outcome"] == "trips").any() else math.nan})
+            row = {**vals, "method": m, "runs": len(s),
+                   **{o: int(cnt.get(o, 0)) for o in OUTCOMES},
+                   "median_trip_delay_s": float(np.nanmedian(s["trip_delay_s"]))
+                   if (s["outcome"] == "trips").any() else math.nan}
+            f = fr.get(m, fr.get("", {}))
+            for b in ("all", "methods"):
+                if f"{b}_survivable" in f:
+                    row[f"bound_{b}_survivable"] = f[f"{b}_survivable"]
+                    row[f"bound_{b}_clean"] = f[f"{b}_clean_of_survivable"]
+                    row[f"bound_{b}_fraction"] = f[f"{b}_fraction"]
+                    row[f"bound_{b}_not_survivable"] = f[f"{b}_not"]
+                    row[f"bound_{b}_clean_where_not"] = f[f"{b}_clean_where_not"]
+            summary.append(row)
     import pandas as pd
 
     sp = fig_dir / "map_summary.csv"
