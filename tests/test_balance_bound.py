@@ -141,7 +141,7 @@ def test_no_balanced_state_with_the_methods_dof_at_ratio_1p5():
     # |U-|/|U+| = 1.5 at 30 deg: one phase's differential voltage peaks at 1.088 U_dc/2
     r = physical_bound((0.5, 0.75 * np.exp(1j * np.radians(30)), I_FRT), dof="methods",
                        margins=False)
-    assert r.feasible is False and r.status == "not survivable"
+    assert r.feasible is False and r.status == "infeasible"
     assert r.info["outer_feasibility"] == "PrimalInfeasible"
     # with every degree of freedom the same sag has a certified balanced steady state
     r_all = physical_bound((0.5, 0.75 * np.exp(1j * np.radians(30)), I_FRT), margins=False)

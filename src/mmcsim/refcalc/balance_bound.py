@@ -92,8 +92,13 @@ _DIRS_V /= np.linalg.norm(_DIRS_V, axis=1)[:, None]
 _DIRS_H = np.array([[math.cos(a), math.sin(a)] for a in np.arange(6) * math.pi / 3])
 
 STATUS_SURVIVABLE = "survivable"
-STATUS_NOT = "not survivable"
+STATUS_INFEASIBLE = "infeasible"
+STATUS_NO_MARGIN = "no margin"
 STATUS_UNDECIDED = "undecided"
+#: The statuses: a certified balanced steady state with correcting power in every direction;
+#: certified: no balanced steady state within the limits; a certified balanced steady state
+#: but (certified) no correcting power in some direction; neither side certain.
+STATUSES = (STATUS_SURVIVABLE, STATUS_INFEASIBLE, STATUS_NO_MARGIN, STATUS_UNDECIDED)
 
 
 @dataclass
@@ -104,8 +109,9 @@ class BalanceBound:
     ----------
     status : str
         ``"survivable"`` (a certified balanced steady state and certified margins > 0 in every
-        direction), ``"not survivable"`` (certified: no balanced steady state within the
-        limits, or no correcting power in some direction) or ``"undecided"``.
+        direction), ``"infeasible"`` (certified: no balanced steady state within the limits),
+        ``"no margin"`` (a certified balanced steady state, but certified: no correcting power
+        in some direction, so an energy offset there stays) or ``"undecided"``.
     feasible : bool or None
         A balanced steady state within the limits exists (True: found and certified; False:
         the relaxation proves there is none; None: neither).
@@ -461,10 +467,10 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
         info["solves_outer"] = relax.solves
     no_vertical = not any(d in dof for d in ("I", "U0", "Uz"))  # P_v identically zero
     if feasible is not True or not margins:
-        status = STATUS_NOT if feasible is False else STATUS_UNDECIDED
+        status = STATUS_INFEASIBLE if feasible is False else STATUS_UNDECIDED
         mv = (math.nan, math.nan)
         if feasible is True and no_vertical:
-            status, mv = STATUS_NOT, (0.0, 0.0)
+            status, mv = STATUS_NO_MARGIN, (0.0, 0.0)
         elif feasible is True:
             info["note"] = "margins not computed"
         return BalanceBound(status, feasible, margin_v=mv, state=state, slack=slack, dof=dof,
@@ -519,7 +525,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     if mv[0] > zero and mh[0] > zero:
         status = STATUS_SURVIVABLE
     elif (math.isfinite(mv[1]) and mv[1] <= zero) or (math.isfinite(mh[1]) and mh[1] <= zero):
-        status = STATUS_NOT
+        status = STATUS_NO_MARGIN
     else:
         status = STATUS_UNDECIDED
     return BalanceBound(status, feasible, mv, mh, state, slack, dof, info)

@@ -47,12 +47,34 @@ PAD = 1e-6
 
 
 def svec(M: np.ndarray) -> np.ndarray:
-    """Scaled upper triangle of symmetric matrices (Clarabel's PSD-triangle order)."""
+    """Scaled upper triangle of symmetric matrices (Clarabel's PSD-triangle order).
+
+    Parameters
+    ----------
+    M : ndarray, shape (..., N_STATE, N_STATE)
+        Symmetric matrices.
+
+    Returns
+    -------
+    ndarray, shape (..., NW)
+        Upper triangle by columns, off-diagonal entries times sqrt 2 (so that the inner
+        product of two svecs is the trace inner product of the matrices).
+    """
     return M[..., _I, _J] * _SC
 
 
 def unsvec(w: np.ndarray) -> np.ndarray:
-    """Symmetric matrix of :func:`svec` coordinates."""
+    """Symmetric matrix of :func:`svec` coordinates.
+
+    Parameters
+    ----------
+    w : ndarray, shape (NW,)
+        :func:`svec` coordinates.
+
+    Returns
+    -------
+    ndarray, shape (N_STATE, N_STATE)
+    """
     Z = np.zeros((N_STATE, N_STATE))
     Z[_I, _J] = w / _SC
     Z[_J, _I] = w / _SC
@@ -64,7 +86,17 @@ def _sym(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def lin(v: np.ndarray) -> np.ndarray:
-    """:func:`svec` functional of the linear form v . z (z is Z's first row, Z_00 = 1)."""
+    """:func:`svec` functional of the linear form v . z (z is Z's first row, Z_00 = 1).
+
+    Parameters
+    ----------
+    v : ndarray, shape (..., N_STATE)
+        Coefficients of the linear forms (``v[0]`` multiplies the constant 1).
+
+    Returns
+    -------
+    ndarray, shape (..., NW)
+    """
     return svec(_sym(np.broadcast_to(_E0, v.shape), v))
 
 
@@ -79,6 +111,15 @@ def var_bounds(model: BalanceModel) -> np.ndarray:
       with :math:`|U_d^k| \le 1.2 V_b` (a point beyond has no state) and the arm drop, 3 V_b
       is above it;
     - currents: the RMS rating (I_dc, J <= I_rms), and :math:`|I^k| \le I_{rms} + |I_s^k|/2`.
+
+    Parameters
+    ----------
+    model : BalanceModel
+        Gives the grid current and the scales.
+
+    Returns
+    -------
+    ndarray, shape (N_STATE,)
     """
     b = np.ones(N_STATE)
     b[1] = 1.0
@@ -188,6 +229,11 @@ class Relaxation:
                  eq_rhs: list[float] | None = None) -> dict:
         """Conic data ``A x + s = b``, ``s`` in the cones, of the relaxation (see :meth:`solve`).
 
+        Parameters
+        ----------
+        eq, box, legs_zero, eq_rhs
+            As in :meth:`solve`.
+
         Returns
         -------
         dict
@@ -267,6 +313,22 @@ class Relaxation:
         cone: exactly in K* up to rounding); with r = A^T y, a feasible x would give
         b . y >= r . x >= -|r| |x|, and |x| = ||Z||_F <= tr Z <= the a-priori trace bound.
         So b . y + |r| bound < 0 proves that no state satisfies the relaxation.
+
+        Parameters
+        ----------
+        A : scipy.sparse matrix
+            Constraint matrix (:meth:`assemble`).
+        b : ndarray
+            Right-hand side.
+        y : ndarray
+            Clarabel's dual vector of an infeasible problem (the candidate certificate).
+        n_eq, n_nn, n_top : int
+            Sizes of the zero, non-negative and top-voltage cone blocks.
+
+        Returns
+        -------
+        dict
+            ``proven`` (bool), ``value`` (b . y + |r| bound, scaled), ``residual``.
         """
         y = y.copy()
         o = n_eq
@@ -298,6 +360,15 @@ class Relaxation:
 
         Their smallest and largest values over the relaxation (with ``eq``) replace the box's
         bounds, padded outwards; valid for every problem with at least these equalities.
+
+        Parameters
+        ----------
+        eq : list of ndarray
+            Equalities of the problems the box is for.
+        box : tuple of ndarray, optional
+            Starting box (default a-priori).
+        legs_zero : bool
+            The leg powers are among ``eq`` (zero).
 
         Returns
         -------
@@ -389,6 +460,13 @@ class Relaxation:
     def bnb_infeasible(self, eq: list[np.ndarray], box=None, legs_zero: bool = False,
                        budget: int = 16) -> tuple[bool, dict]:
         """Prove that no state satisfies the relaxation, by splitting (U_0, U_z) if needed.
+
+        Parameters
+        ----------
+        eq, box, legs_zero
+            As in :meth:`solve`.
+        budget : int
+            Relaxations solved at most.
 
         Returns
         -------

@@ -82,7 +82,17 @@ def bound_inputs(u_pos: complex, u_neg: complex, u_zero: complex, i_frt: complex
 
 
 def sag_sequences(sag) -> tuple[complex, complex, complex, complex | None]:
-    """``(U+, U-, U0, I_s+ prescribed or None)`` of a fault library sag object."""
+    """``(U+, U-, U0, I_s+ prescribed or None)`` of a fault library sag object.
+
+    Parameters
+    ----------
+    sag : object
+        With ``sequence_pu()`` and ``frt_current_pu()`` (:mod:`mmcsim.faults.sags`).
+
+    Returns
+    -------
+    tuple
+    """
     up, un, u0 = sag.sequence_pu()
     return complex(up), complex(un), complex(u0), sag.frt_current_pu()
 
@@ -146,6 +156,15 @@ def canonical_sequence(u_pos: complex, u_neg: complex) -> tuple[float, float, fl
     -120 deg relative to U+ (and the time origin shifted); with I_s- = 0 and I_s+ in the PLL
     frame the grid current is unchanged and the limits are the same for every phase, so the
     bound is the same. ``|U-| = 0`` gives angle 0.
+
+    Parameters
+    ----------
+    u_pos, u_neg : complex
+        Sequence phasors (any common frame).
+
+    Returns
+    -------
+    tuple of float
     """
     up, un = complex(u_pos), complex(u_neg)
     if abs(un) <= 1e-12 * max(abs(up), 1.0):

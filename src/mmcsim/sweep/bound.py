@@ -9,11 +9,12 @@ rows; :func:`consistency_report` counts each method's outcomes against it.
 
 Columns of ``bound.csv`` (one row per distinct sag): ``key`` (the sag and configuration hash),
 ``u_pos``, ``u_neg``, ``angle_deg`` (canonical, PLL frame), ``i_s_re``, ``i_s_im`` (pu), then
-for each set ``s`` in :data:`BOUND_SETS`: ``s_status`` (survivable / not survivable /
-undecided), ``s_feasible`` (true / false / empty), ``s_mv_in_MW``, ``s_mv_out_MW``,
-``s_mh_in_MW``, ``s_mh_out_MW`` (inner and outer margins, empty where not computed),
-``s_Uz_kV``, ``s_U0_kV``, ``s_J_A`` (the certified balanced state's |U_z|, U_diff^0DC and
-largest second-harmonic current), ``s_top_slack_kV`` (its smallest top-voltage slack).
+for each set ``s`` in :data:`BOUND_SETS`: ``s_status`` (survivable / infeasible / no margin /
+undecided, :data:`mmcsim.refcalc.balance_bound.STATUSES`), ``s_feasible`` (true / false /
+empty), ``s_mv_in_MW``, ``s_mv_out_MW``, ``s_mh_in_MW``, ``s_mh_out_MW`` (inner and outer
+margins, empty where not computed), ``s_Uz_kV``, ``s_U0_kV``, ``s_J_A`` (the certified
+balanced state's |U_z|, U_diff^0DC and largest second-harmonic current), ``s_top_slack_kV``
+(its smallest top-voltage slack).
 """
 
 from __future__ import annotations
@@ -54,7 +55,17 @@ def _study(info: dict):
 
 
 def config_hash(sc) -> str:
-    """Hash of what the bound depends on besides the sag: plant, set-points, limits."""
+    """Hash of what the bound depends on besides the sag: plant, set-points, limits.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A resolved scenario.
+
+    Returns
+    -------
+    str
+    """
     c = sc.control
     d = {"params": sc.params.to_dict(), "P": sc.op.P, "Q": sc.op.Q,
          "control": {k: getattr(c, k) for k in (
@@ -65,7 +76,17 @@ def config_hash(sc) -> str:
 
 
 def sag_key(sc) -> tuple[str, dict]:
-    """Key of a scenario's bound (its canonical sag and configuration) and the sag's numbers."""
+    """Key of a scenario's bound (its canonical sag and configuration) and the sag's numbers.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A resolved scenario.
+
+    Returns
+    -------
+    (str, dict)
+    """
     from mmcsim.refcalc.conditioning import U_MIN_PU, grid_current_reference
     from mmcsim.studies.bound import canonical_sequence, sag_sequences
 
@@ -185,7 +206,7 @@ def bound_table(out_dir: str | Path, n_jobs: int = 1, progress: bool | None = No
                 tab.sort_values(["u_neg", "angle_deg", "key"]).to_csv(path, index=False)
     tab = pd.concat([done, pd.DataFrame(rows)], ignore_index=True) if rows else done
     tab = tab[tab["key"].isin(set(todo))].sort_values(["u_neg", "angle_deg", "key"])
-    return tab.reset_index(drop=True), index_key
+    return normalise_status(tab.reset_index(drop=True)), index_key
 
 
 def bound_rows(out_dir: str | Path, compute: bool = False, n_jobs: int = 1):
@@ -215,7 +236,7 @@ def bound_rows(out_dir: str | Path, compute: bool = False, n_jobs: int = 1):
     else:
         import pandas as pd
 
-        tab = pd.read_csv(out / BOUND_FILE, dtype={"key": str})
+        tab = normalise_status(pd.read_csv(out / BOUND_FILE, dtype={"key": str}))
         index_key = _index_keys(out)
     df = load_results(out)
     df["bound_key"] = df["index"].map(index_key)
@@ -238,6 +259,31 @@ def _index_keys(out: Path) -> dict[int, str]:
 
 def _clean(outcome) -> bool:
     return outcome == "survives"
+
+
+def normalise_status(tab):
+    """Statuses of tables written before "not survivable" was split (by their feasible flag).
+
+    Parameters
+    ----------
+    tab : pandas.DataFrame
+        A bound table (or rows joined with one).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The same frame, ``"not survivable"`` replaced by ``"infeasible"`` (feasible false)
+        or ``"no margin"`` (feasible true).
+    """
+    for b in BOUND_SETS:
+        col, fcol = f"{b}_status", f"{b}_feasible"
+        if col not in tab or fcol not in tab:
+            continue
+        old = tab[col] == "not survivable"
+        feas = tab[fcol].astype(str).str.lower() == "true"
+        tab.loc[old & feas, col] = "no margin"
+        tab.loc[old & ~feas, col] = "infeasible"
+    return tab
 
 
 def method_fractions(df) -> list[dict]:
@@ -263,15 +309,18 @@ def method_fractions(df) -> list[dict]:
             if col not in s:
                 continue
             surv = s[col] == "survivable"
+            clean = s["outcome"].map(_clean)
             d[f"{b}_survivable"] = int(surv.sum())
-            d[f"{b}_not"] = int((s[col] == "not survivable").sum())
+            d[f"{b}_infeasible"] = int((s[col] == "infeasible").sum())
+            d[f"{b}_no_margin"] = int((s[col] == "no margin").sum())
+            d[f"{b}_not"] = d[f"{b}_infeasible"] + d[f"{b}_no_margin"]
             d[f"{b}_undecided"] = int(s[col].isin(["undecided", "error"]).sum()
                                       + s[col].isna().sum())
-            d[f"{b}_clean_of_survivable"] = int((surv & s["outcome"].map(_clean)).sum())
+            d[f"{b}_clean_of_survivable"] = int((surv & clean).sum())
             d[f"{b}_fraction"] = (d[f"{b}_clean_of_survivable"] / d[f"{b}_survivable"]
                                   if d[f"{b}_survivable"] else math.nan)
-            d[f"{b}_clean_where_not"] = int(((s[col] == "not survivable")
-                                             & s["outcome"].map(_clean)).sum())
+            d[f"{b}_clean_where_infeasible"] = int(((s[col] == "infeasible") & clean).sum())
+            d[f"{b}_clean_where_no_margin"] = int(((s[col] == "no margin") & clean).sum())
         out.append(d)
     return out
 
@@ -289,11 +338,13 @@ def _markdown(piv) -> str:
 def consistency_report(methods_dir: str | Path, vc_off_dir: str | Path | None = None) -> dict:
     """Counts of every class of map point: bound status x each run's outcome.
 
-    At a point the bound calls not survivable no run may end without sustained drift: a run
-    that does is a counterexample (listed). Checked for the physical bound (all degrees of
-    freedom) against every method and the vertical-off runs, for the bound over Methods 0-5's
-    degrees of freedom against those methods, and for the DC-currents-only bound against the
-    vertical-off runs.
+    At a point the bound calls infeasible (no balanced steady state within the limits) no run
+    may end without sustained drift: a run that does is a counterexample (listed). A point
+    with a balanced steady state but no correcting power in some direction ("no margin")
+    can end clean when the fault leaves a small enough offset there; those are counted
+    apart. Checked for the physical bound (all degrees of freedom) against every method and
+    the vertical-off runs, for the bound over Methods 0-5's degrees of freedom against those
+    methods, and for the DC-currents-only bound against the vertical-off runs.
 
     Parameters
     ----------
@@ -321,7 +372,8 @@ def consistency_report(methods_dir: str | Path, vc_off_dir: str | Path | None = 
 
         off = load_results(vc_off_dir)
         keys = _index_keys(Path(vc_off_dir))
-        tab = pd.read_csv(Path(methods_dir) / BOUND_FILE, dtype={"key": str})
+        tab = normalise_status(pd.read_csv(Path(methods_dir) / BOUND_FILE,
+                                           dtype={"key": str}))
         off["bound_key"] = off["index"].map(keys)
         off = off.merge(tab, how="left", left_on="bound_key", right_on="key")
         frames.append(off.assign(controller="vertical off"))
@@ -336,12 +388,12 @@ def consistency_report(methods_dir: str | Path, vc_off_dir: str | Path | None = 
         for (ctrl, st, oc), n in sel.groupby(["controller", col, "outcome"]).size().items():
             rows.append({"bound": b, "controller": ctrl, "status": st, "outcome": oc,
                          "count": int(n)})
-        ce = sel[(sel[col] == "not survivable") & (sel["outcome"] == "survives")]
+        ce = sel[(sel[col] == "infeasible") & (sel["outcome"] == "survives")]
         if len(ce):
             bad.append(ce.assign(bound=b))
     table = pd.DataFrame(rows)
     cex = pd.concat(bad, ignore_index=True) if bad else pd.DataFrame()
-    md = [f"Map points per class (bound status x outcome); counterexamples (not survivable, "
+    md = [f"Map points per class (bound status x outcome); counterexamples (infeasible, "
           f"ended without sustained drift): {len(cex)}", ""]
     for b, _ in checks:
         t = table[table["bound"] == b] if len(table) else table

@@ -153,15 +153,19 @@ def _legend_handles(bound: bool = False):
                  label="internal singular sag (eq. int_sing)"),
           Line2D([], [], color="red", lw=1.2, label="outline of tripped runs (conditioning)")]
     if bound:
-        h += [Line2D([], [], color="black", lw=2.0, label="physical bound: not survivable "
-                     "beyond (all degrees of freedom)"),
+        h += [Line2D([], [], color="black", lw=2.0, label="physical bound: survivable "
+                     "inside (all degrees of freedom)"),
               Line2D([], [], color="black", lw=1.4, ls="--", label="bound with Methods 0-5's "
                      "degrees of freedom (I+-, I_dc, U_diff^0DC)")]
     return h
 
 
 def _bound_grid(df, xkey: str, ykey: str, xs: list, ys: list, dof: str) -> np.ndarray | None:
-    """1 where the bound over ``dof`` calls a point not survivable, 0 survivable, NaN unknown."""
+    """1 where the bound over ``dof`` certifies a point not survivable, 0 survivable, else NaN.
+
+    Not survivable: no balanced steady state within the limits (``infeasible``) or no
+    correcting power in some direction (``no margin``).
+    """
     col = f"{dof}_status"
     if df is None or col not in df:
         return None
@@ -172,7 +176,7 @@ def _bound_grid(df, xkey: str, ykey: str, xs: list, ys: list, dof: str) -> np.nd
         i, j = yi.get(r[ykey]), xi.get(r[xkey])
         if i is None or j is None or not isinstance(r[col], str):
             continue
-        g[i, j] = {"survivable": 0.0, "not survivable": 1.0}.get(r[col], np.nan)
+        g[i, j] = {"survivable": 0.0, "infeasible": 1.0, "no margin": 1.0}.get(r[col], np.nan)
     return g
 
 
@@ -410,8 +414,9 @@ def vphase_figure(df, info: dict, sag_type: str, title_extra: str, path: Path,
     n_fine : int
         Resolution of the conditioning grid in V.
     bound : pandas.DataFrame, optional
-        The slice's rows with the bound columns: cells the bound calls not survivable are
-        outlined in black (solid: all degrees of freedom; dashed: Methods 0-5's).
+        The slice's rows with the bound columns: cells the bound certifies not survivable
+        (infeasible or no margin) are outlined in black (solid: all degrees of freedom;
+        dashed: Methods 0-5's).
 
     Returns
     -------
@@ -631,8 +636,11 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
                     row[f"bound_{b}_survivable"] = f[f"{b}_survivable"]
                     row[f"bound_{b}_clean"] = f[f"{b}_clean_of_survivable"]
                     row[f"bound_{b}_fraction"] = f[f"{b}_fraction"]
-                    row[f"bound_{b}_not_survivable"] = f[f"{b}_not"]
-                    row[f"bound_{b}_clean_where_not"] = f[f"{b}_clean_where_not"]
+                    row[f"bound_{b}_infeasible"] = f[f"{b}_infeasible"]
+                    row[f"bound_{b}_no_margin"] = f[f"{b}_no_margin"]
+                    row[f"bound_{b}_undecided"] = f[f"{b}_undecided"]
+                    row[f"bound_{b}_clean_where_infeasible"] = f[
+                        f"{b}_clean_where_infeasible"]
             summary.append(row)
     import pandas as pd
 
