@@ -27,6 +27,9 @@ STUDIES = {
     "seq_dense": ("sequence", "dense"),
     "bollen_fine": ("bollen", "fine"),
 }
+#: Names of the figures in docs/figures (those of benchmarks/bench_sweep.py, which the README,
+#: docs/sweeps.md and docs/benchmarks.md show).
+DOC_PREFIX = {"seq_dense": "sweep_map_sequence_dense_", "bollen_fine": "sweep_map_bollen_fine_"}
 
 
 def vertical_off(study):
@@ -80,7 +83,7 @@ def stage_maps(out: Path, docs: bool) -> None:
         for f in files:
             print("wrote", f)
             if docs and f.suffix == ".png":
-                dst = root / "docs" / "figures" / f"bound_{key}_{f.name}"
+                dst = root / "docs" / "figures" / f"{DOC_PREFIX[key]}{f.name}"
                 shutil.copyfile(f, dst)
                 print("copied", dst)
 

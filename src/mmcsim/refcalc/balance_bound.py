@@ -359,7 +359,8 @@ def _margin_inner(dim: int, dirs0: np.ndarray, support,
 # ============================================================================ entry point
 def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, par: np.ndarray,
                   dof: tuple = DOF_ALL, margins: bool = True, outer_budget: int = 8,
-                  refine: int = MAX_REFINE, starts: int = 3, seed: int = 0) -> BalanceBound:
+                  refine: int = MAX_REFINE, starts: int = 3, seed: int = 0,
+                  feas_budget: int = 16) -> BalanceBound:
     r"""Whether the six arm energies can be held balanced at an operating point, with margins.
 
     Parameters
@@ -389,6 +390,9 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
         Starting points of the local feasibility solve.
     seed : int
         Seed of the random starting points.
+    feas_budget : int
+        Relaxations of the branch-and-bound that tries to prove that no balanced steady state
+        exists (where the local solves found none and the first relaxation is feasible).
 
     Returns
     -------
@@ -438,6 +442,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
             if z is None:
                 continue
             g = float(mi.slacks(z).min())
+            info["inner_min_slack"] = max(info.get("inner_min_slack", -math.inf), g)
             ok, cert = _certify(z, vals, lim, "feas")
             if ok and (feasible is None or g > best_g):
                 feasible, state, slack, best, best_g = True, cert["state"], cert["slack"], z, g
@@ -455,7 +460,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
             feasible = False
         else:
             box = rx.tighten(eq_all, legs_zero=True)
-            proven, bi = rx.bnb_infeasible(eq_all, box, legs_zero=True, budget=16)
+            proven, bi = rx.bnb_infeasible(eq_all, box, legs_zero=True, budget=feas_budget)
             info["outer_bnb"] = bi
             if proven:
                 feasible = False

@@ -35,6 +35,9 @@ BOUND_SETS = ("all", "methods", "none")
 MAP_SETTINGS = {"all": {"refine": 0, "outer_budget": 0},
                 "methods": {"refine": 0, "outer_budget": 0},
                 "none": {"margins": False}}
+#: Second pass, for the rows a first pass left undecided: the inner polytope refined, the outer
+#: margins by branch-and-bound, more starting points, a larger infeasibility budget.
+HARD_SETTINGS = {"refine": 6, "outer_budget": 8, "starts": 8, "feas_budget": 64}
 BOUND_FILE = "bound.csv"
 _KEY_DIGITS = 9
 
@@ -107,16 +110,21 @@ def sag_key(sc) -> tuple[str, dict]:
     return key, nums
 
 
-def _one(key: str, nums: dict, sc_dict: dict, sets: tuple) -> dict:
-    """Bound row of one distinct sag (run in a worker)."""
+def _one(key: str, nums: dict, sc_dict: dict, sets: tuple, hard: bool = False) -> dict:
+    """Bound row of one distinct sag (run in a worker); ``hard``: :data:`HARD_SETTINGS`."""
     from mmcsim.studies.bound import physical_bound
     from mmcsim.studies.scenario import scenario_from_dict
 
     sc = scenario_from_dict(sc_dict)
     row: dict = {"key": key, **{k: v for k, v in nums.items() if k != "u_zero"}}
     for s in sets:
+        kw = dict(MAP_SETTINGS[s])
+        if hard:
+            kw.update(HARD_SETTINGS)
+            if s == "none":
+                kw.update(margins=False)
         try:
-            r = physical_bound(sc, dof=s, **MAP_SETTINGS[s])
+            r = physical_bound(sc, dof=s, **kw)
         except Exception as exc:  # a failed solve is a row that says so, the table goes on
             row[f"{s}_status"] = "error"
             row[f"{s}_error"] = f"{type(exc).__name__}: {exc}"
@@ -133,11 +141,12 @@ def _one(key: str, nums: dict, sc_dict: dict, sets: tuple) -> dict:
         row[f"{s}_J_A"] = float(np.max(np.abs(st.J))) if st is not None else math.nan
         row[f"{s}_top_slack_kV"] = r.slack.get("top_V", math.nan) / 1e3
         row[f"{s}_error"] = ""
+        row[f"{s}_pass"] = 2 if hard else 1
     return row
 
 
 def bound_table(out_dir: str | Path, n_jobs: int = 1, progress: bool | None = None,
-                sets: tuple = BOUND_SETS):
+                sets: tuple = BOUND_SETS, second_pass: bool = True):
     """Compute (or complete) ``bound.csv`` of a sweep folder and return it with the row map.
 
     Parameters
@@ -151,6 +160,8 @@ def bound_table(out_dir: str | Path, n_jobs: int = 1, progress: bool | None = No
         Print a line per finished sag (default: when stderr is a terminal).
     sets : tuple of str
         Degree-of-freedom sets (:data:`BOUND_SETS`).
+    second_pass : bool
+        Recompute undecided entries with :data:`HARD_SETTINGS` (in this process).
 
     Returns
     -------
@@ -205,8 +216,41 @@ def bound_table(out_dir: str | Path, n_jobs: int = 1, progress: bool | None = No
                 tab = pd.concat([done, pd.DataFrame(rows)], ignore_index=True)
                 tab.sort_values(["u_neg", "angle_deg", "key"]).to_csv(path, index=False)
     tab = pd.concat([done, pd.DataFrame(rows)], ignore_index=True) if rows else done
+    tab = normalise_status(tab)
+    if second_pass:
+        tab = _second_pass(tab, todo, sets, path, progress)
     tab = tab[tab["key"].isin(set(todo))].sort_values(["u_neg", "angle_deg", "key"])
-    return normalise_status(tab.reset_index(drop=True)), index_key
+    return tab.reset_index(drop=True), index_key
+
+
+def _second_pass(tab, todo: dict, sets: tuple, path: Path, progress: bool):
+    """Recompute, with :data:`HARD_SETTINGS`, each set a first pass left undecided."""
+    import sys
+
+    import pandas as pd
+
+    for s in sets:
+        col = f"{s}_status"
+        pcol = f"{s}_pass"
+        if col not in tab:
+            continue
+        passed = tab[pcol] if pcol in tab else pd.Series(1, index=tab.index)
+        redo = tab[(tab[col].isin(["undecided", "error"])) & (passed.fillna(1) < 2)
+                   & tab["key"].isin(set(todo))]
+        for n, (i, r) in enumerate(redo.iterrows(), 1):
+            nums, scd = todo[r["key"]]
+            new = _one(r["key"], nums, scd, (s,), hard=True)
+            for k, v in new.items():
+                if k.startswith(s + "_"):
+                    if k not in tab:
+                        tab[k] = None
+                    tab[k] = tab[k].astype(object)
+                    tab.at[i, k] = v
+            if progress:
+                print(f"bound second pass {s} {n}/{len(redo)}: {new[col]}", file=sys.stderr,
+                      flush=True)
+            tab.sort_values(["u_neg", "angle_deg", "key"]).to_csv(path, index=False)
+    return tab
 
 
 def bound_rows(out_dir: str | Path, compute: bool = False, n_jobs: int = 1):
@@ -393,8 +437,10 @@ def consistency_report(methods_dir: str | Path, vc_off_dir: str | Path | None = 
             bad.append(ce.assign(bound=b))
     table = pd.DataFrame(rows)
     cex = pd.concat(bad, ignore_index=True) if bad else pd.DataFrame()
-    md = [f"Map points per class (bound status x outcome); counterexamples (infeasible, "
-          f"ended without sustained drift): {len(cex)}", ""]
+    per = {b: int((cex["bound"] == b).sum()) if len(cex) else 0 for b, _ in checks}
+    md = ["Map points per class (bound status x outcome). Runs that end without sustained "
+          "drift where the bound proves that no balanced steady state exists (infeasible): "
+          + ", ".join(f"{n} for the set '{b}'" for b, n in per.items()), ""]
     for b, _ in checks:
         t = table[table["bound"] == b] if len(table) else table
         if not len(t):
