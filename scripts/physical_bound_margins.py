@@ -3,9 +3,9 @@
     PYTHONPATH=src python scripts/physical_bound_margins.py [--budget 16] [--out FILE.csv]
 
 The sags: the rated point, |U+| = 0.5 pu with the map's FRT current at ratio 0 and on the
-three singular rings (1, 1.0825, 1.1261) at the dense map's distinct angles (0-110 deg: the
-others follow by relabelling the phases), and ratio 1.5 at 0 and 30 deg. For each, the bound
-over all degrees of freedom and over those of Methods 0-5, with the inner polytope refined (8
+three singular rings (1, 1.0825, 1.1261) at 0, 40 and 80 deg (a third of the 120 deg period
+of the relabelling symmetry apart), and ratio 1.5 at 0 and 30 deg. For each, the bound over
+all degrees of freedom and over those of Methods 0-5, with the inner polytope refined (8
 facets) and the outer bound by branch-and-bound over (U_0, U_z) with ``--budget`` relaxations
 at the weakest direction. Prints a markdown table, writes the CSV.
 """
@@ -30,7 +30,7 @@ def sags():
     out = [("rated (no sag)", 1.0, 0j, None)]
     out.append(("ratio 0", 0.5, 0j, i_frt))
     for ring in (1.0, 1.08254267531, 1.12609476650):
-        for ang in range(0, 120, 10):
+        for ang in (0, 40, 80):
             out.append((f"ratio {ring:.4g} at {ang} deg", 0.5,
                         0.5 * ring * np.exp(1j * np.radians(ang)), i_frt))
     for ang in (0, 30):
@@ -40,7 +40,7 @@ def sags():
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--budget", type=int, default=16)
+    p.add_argument("--budget", type=int, default=12)
     p.add_argument("--out", default=None)
     p.add_argument("--only", default=None, help="substring of the sag labels to run")
     a = p.parse_args()

@@ -11,23 +11,24 @@ states the formulation, its assumptions and why it bounds every controller.
 The question has two parts, each answered with a certificate from both sides:
 
 - **Balanced steady state**: a state whose six mean arm powers are zero and which respects every
-  limit at every instant. *Inner*: a local solver (SLSQP, analytic gradients) finds one that
-  maximises the smallest normalised slack; it counts only after an independent evaluation on a
-  fine time grid (:func:`~mmcsim.refcalc.balance_model.steady_state_waveforms`) finds every
-  limit held and the powers zero. *Outer*: a convex relaxation of the non-convex problem (the
-  powers and energies are quadratic in the state; :math:`U_z` and :math:`U_{diff}^{0DC}` enter
-  bilinearly) — the state lifted to :math:`Z = z z^T`, :math:`Z \succeq 0`, with products of the
-  per-instant voltage and current bounds (RLT) — solved by Clarabel; where it is infeasible,
-  Clarabel's Farkas certificate is checked here (projected onto the dual cone, with an a-priori
-  bound on the lifted variable), so "no balanced steady state exists" is proven.
+  limit at every instant. *Inner*: a local solver (SLSQP, analytic gradients, limits screened to
+  the nearly active rows) finds one that maximises the smallest normalised slack; it counts only
+  after an independent evaluation on a fine time grid
+  (:func:`~mmcsim.refcalc.balance_model.steady_state_waveforms`) finds every limit held and the
+  powers zero. *Outer*: the convex relaxation of :mod:`mmcsim.refcalc.balance_relax` (the
+  state lifted to :math:`Z \succeq 0`, RLT products, the leg-loss band, bound tightening of
+  :math:`U_{diff}^{0DC}` and :math:`U_z`, branch-and-bound over them); infeasibility is
+  accepted only with a checked Farkas certificate for every cell.
 - **Margins**: the smallest vertical (three upper-minus-lower arm powers) and horizontal (leg
   powers, zero sum) correcting power available in every direction, i.e. the inradius about 0
   of the convex hull of the achievable powers (a controller can alternate between steady
   states, so the hull is what it can deliver on average) with the other powers held at zero.
-  Inner: the hull of certified achievable points found by support problems in directions refined
-  at the nearest facet (a lower bound). Outer: the relaxation's support values in the same
-  directions (an upper bound: no controller within the limits has more).
+  Inner: the hull of certified achievable points found by support problems in 14 vertical and
+  6 horizontal directions, refined at the nearest facet (a lower bound). Outer: the
+  relaxation's support values at the hull's nearest facet normals, the nearest by
+  branch-and-bound (an upper bound: no controller within the limits has more).
 
+Statuses (:data:`STATUSES`): ``survivable``, ``infeasible``, ``no margin``, ``undecided``.
 :func:`balance_bound` returns a :class:`BalanceBound`. Clarabel is an optional dependency
 (``pip install "mmcsim[bound]"``), imported when the relaxation is first needed.
 """
@@ -72,8 +73,8 @@ CERT_TOL_J = 1.0
 #: A margin counts as zero below this fraction of S_b (42 kW for Table II: far below the arm
 #: losses and anything that corrects an energy offset within a fault).
 MARGIN_ZERO = 1e-4
-#: Polytope refinement: at most this many extra directions per subspace, stop when the inner
-#: and outer margins agree to this fraction or the local solver cannot push the nearest facet.
+#: Polytope refinement: at most this many extra directions per subspace; it stops when the
+#: local solver cannot push the nearest facet out by more than this fraction.
 MAX_REFINE = 8
 REFINE_TOL = 1e-3
 #: Constraint screening of the local solves: rows within this normalised slack of the most

@@ -285,9 +285,13 @@ class Relaxation:
         dict
             ``status``, ``obj``, ``x`` (svec Z), ``certificate`` (if reported infeasible).
         """
-        import clarabel
         import scipy.sparse as sp
 
+        try:
+            import clarabel
+        except ImportError:  # pragma: no cover - the test extra installs it
+            raise ImportError("the balance bound's relaxation needs Clarabel: pip install "
+                              "\"mmcsim[bound]\" (or clarabel)") from None
         d = self.assemble(eq, box, legs_zero, eq_rhs)
         cones = ([clarabel.ZeroConeT(d["n_eq"]), clarabel.NonnegativeConeT(d["n_nn"])]
                  + [clarabel.SecondOrderConeT(3)] * d["n_top"]
