@@ -515,3 +515,47 @@ def test_maps_and_cli(reference, tmp_path, capsys):
     assert main(["sweep", str(study), "--out", str(dest), "--backend", "serial",
                  "--no-progress", "--resume", "--maps"]) == 0
     assert (dest / "map_V_phase_C.png").exists()
+
+
+def test_maps_draw_the_bound_table(reference, tmp_path):
+    # a bound table keyed as the real one (sweep.bound.sag_key), with statuses chosen here, so
+    # that no solver runs: the maps draw it and count each method against it
+    import shutil
+
+    import pandas as pd
+
+    from mmcsim.studies.scenario import scenario_from_dict
+    from mmcsim.sweep.bound import BOUND_FILE, consistency_report, sag_key
+    from mmcsim.sweep.maps import make_maps
+
+    _, src = reference
+    out = tmp_path / "m"
+    shutil.copytree(src, out)
+    rows = {}
+    for p in small_study().points():
+        key, nums = sag_key(scenario_from_dict(p.scenario))
+        v = p.values["fault.V"]
+        rows[key] = {"key": key, **nums, "all_status": "survivable", "all_feasible": "true",
+                     "methods_status": "infeasible" if v == 0.0 else "survivable",
+                     "methods_feasible": "false" if v == 0.0 else "true",
+                     "none_status": "no margin", "none_feasible": "true"}
+    assert len(rows) == 3  # the two methods share their sags
+    pd.DataFrame(list(rows.values())).to_csv(out / BOUND_FILE, index=False)
+    files = make_maps(out)
+    assert (out / "map_V_phase_C.png").stat().st_size > 10_000 and out / "map_summary.csv" in files
+    summ = pd.read_csv(out / "map_summary.csv")
+    res = pd.read_csv(out / "results.csv")
+    for m in (0, 4):
+        r = summ[summ["method"] == m].iloc[0]
+        sel = res[res["control.method"] == m]
+        assert r["bound_all_survivable"] == 3 and r["bound_methods_infeasible"] == 1
+        assert r["bound_all_clean"] == (sel["outcome"] == "survives").sum()
+        assert r["bound_all_fraction"] == pytest.approx(r["bound_all_clean"] / 3)
+    rep = consistency_report(out)
+    clean_v0 = int(((res["fault.V"] == 0.0) & (res["outcome"] == "survives")).sum())
+    assert len(rep["counterexamples"]) == clean_v0  # clean runs where 'methods' is infeasible
+    assert "bound over DOF set 'methods'" in rep["markdown"]
+    assert make_maps(out, bound="no")[-1].name == "map_summary.csv"
+    assert "bound_all_survivable" not in pd.read_csv(out / "map_summary.csv")
+    with pytest.raises(ValueError, match="'bound'"):
+        make_maps(out, bound="maybe")
