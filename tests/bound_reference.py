@@ -10,8 +10,8 @@ Nothing here uses the bound's own model arrays or solvers:
 - :func:`search_state`: a different local solver (scipy ``trust-constr``) from several starts,
   over the same degrees of freedom, minimising the largest violation of the limits with the
   powers held at zero — used where the bound claims that no balanced steady state exists;
-- :func:`relaxation_cvxpy`: the bound's relaxation rows rebuilt in cvxpy (its lifted
-  variable, cones and canonicalisation) and solved there.
+- :func:`relaxation_cvxpy`: the bound's conic rows rebuilt in cvxpy (its lifted variable,
+  cones and canonicalisation) and solved there.
 """
 
 from __future__ import annotations
@@ -144,42 +144,33 @@ def search_state(Ud_p, Ud_n, Is_p, lim, dof, starts: int = 2, seed: int = 1,
 def relaxation_cvxpy(rx, eq, q, box=None, legs_zero=False, solver: str = "CLARABEL") -> dict:
     """The bound's relaxation rebuilt in cvxpy (its own canonicalisation) and solved there.
 
-    The constraint rows are the bound's, but the lifted variable, the PSD cone, the cone
-    bookkeeping and the solver interface are cvxpy's: an error in the bound's svec order,
-    cone sizes or sign conventions would show as a different value.
+    The conic rows are the bound's (:meth:`Relaxation.assemble`), but the lifted variable, the
+    PSD cone, the cone bookkeeping and the solver interface are cvxpy's: an error in the
+    bound's svec order, cone sizes or sign conventions would show as a different value.
     """
     import cvxpy as cp
 
     from mmcsim.refcalc.balance_relax import _E0, NW
 
-    G0, h0, S, sb, n_top = rx._static
-    box = rx.box0 if box is None else box
-    fb = rx._box_factors(box)
-    blocks = [G0, rx._pairs(fb)]
-    if legs_zero:
-        blocks += [rx._pairs(rx._legs), rx._pairs(rx._legs, fb)]
-    G = np.vstack(blocks)
-    h = np.concatenate([h0, np.zeros(G.shape[0] - G0.shape[0])])
+    d = rx.assemble(eq, box, legs_zero)
+    A, b = d["A"].tocsr(), d["b"]
     n = _E0.size
     Zv = cp.Variable((n, n), PSD=True)
     iu = [(i, j) for j in range(n) for i in range(j + 1)]
-    w = cp.hstack([Zv[i, j] * (1.0 if i == j else math.sqrt(2.0)) for i, j in iu])
-    cons = [Zv[0, 0] == 1, G @ w <= h]
-    for j in rx.fixed:
-        cons.append(Zv[j, j] == 0)
-    for e in eq:
-        cons.append(e @ w == 0)
-    for c in range(n_top):
-        r = slice(3 * c, 3 * c + 3)
-        y = sb[r] - S[r] @ w
-        cons.append(cp.SOC(y[0], y[1:]))
-    o = 3 * n_top
-    for c in range(6):
-        r = slice(o + 6 * c, o + 6 * c + 6)
-        y = sb[r] - S[r] @ w
-        cons.append(cp.SOC(y[0], y[1:]))
     assert len(iu) == NW
+    w = cp.hstack([Zv[i, j] * (1.0 if i == j else math.sqrt(2.0)) for i, j in iu])
+    o, cons = 0, []
+    ze, nn = d["n_eq"], d["n_nn"]
+    cons.append(A[o:o + ze] @ w == b[o:o + ze])
+    o += ze
+    cons.append(A[o:o + nn] @ w <= b[o:o + nn])
+    o += nn
+    for size, count in ((3, d["n_top"]), (6, 6)):
+        for _ in range(count):
+            y = b[o:o + size] - A[o:o + size] @ w
+            cons.append(cp.SOC(y[0], y[1:]))
+            o += size
+    assert A.shape[0] - o == NW  # the last block is the PSD cone, cvxpy's own here
     prob = cp.Problem(cp.Minimize(q @ w), cons)
     prob.solve(solver=getattr(cp, solver))
     return {"status": prob.status, "value": prob.value}
-
