@@ -869,24 +869,21 @@ def _method_input(m_in, m_out, cs, cp, meas, Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p,
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _finite(x):
-    return x - x == 0.0
-
-
-@njit(cache=True, inline="always", _nrt=False)
 def _outputs_finite(o, cp):
-    """True when every output of the method that the controller reads is finite."""
-    ok = (_finite(o.Isum_p.real) and _finite(o.Isum_p.imag) and _finite(o.Isum_n.real)
-          and _finite(o.Isum_n.imag) and _finite(o.undelivered) and _finite(o.sigma_min)
-          and _finite(o.limited) and _finite(o.hold) and _finite(o.singular)
-          and _finite(o.scale) and _finite(o.delivered))
-    for k in range(3):
-        ok = ok and _finite(o.P_und[k])
+    """True when every output of the method that the controller reads is finite.
+
+    ``x * 0`` is 0 for a finite ``x`` and NaN otherwise, so one sum of them tests them all
+    (a sum of the values themselves could overflow).
+    """
+    z = (o.Isum_p.real * 0.0 + o.Isum_p.imag * 0.0 + o.Isum_n.real * 0.0
+         + o.Isum_n.imag * 0.0 + o.undelivered * 0.0 + o.sigma_min * 0.0 + o.limited * 0.0
+         + o.hold * 0.0 + o.singular * 0.0 + o.scale * 0.0 + o.delivered * 0.0)
+    if cp.U0_mode == 1:
+        z += o.P_und[0] * 0.0 + o.P_und[1] * 0.0 + o.P_und[2] * 0.0
     if cp.m_sets_u0 == 1:
-        ok = ok and _finite(o.U0)
+        z += o.U0 * 0.0
     if cp.m_sets_idc == 1:
-        for k in range(3):
-            ok = ok and _finite(o.I_dc[k])
+        z += o.I_dc[0] * 0.0 + o.I_dc[1] * 0.0 + o.I_dc[2] * 0.0
     if cp.m_sets_uz == 1:
-        ok = ok and _finite(o.U_z.real) and _finite(o.U_z.imag)
-    return ok
+        z += o.U_z.real * 0.0 + o.U_z.imag * 0.0
+    return z == 0.0

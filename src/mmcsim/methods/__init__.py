@@ -24,6 +24,7 @@ from mmcsim.methods.interface import (
     MethodContext,
     ReferenceMethod,
     reference_method,
+    state_matrix,
 )
 from mmcsim.methods.registry import (
     builtin_methods,
@@ -35,4 +36,5 @@ from mmcsim.methods.registry import (
 
 __all__ = ["METHOD_INPUT", "METHOD_OUTPUT", "OPTIONAL_OUTPUTS", "SIGNATURE", "MethodContext",
            "MethodError", "ReferenceMethod", "builtin_methods", "call_method", "method_key",
-           "method_label", "method_pointer", "method_spec", "reference_method", "resolve_method"]
+           "method_label", "method_pointer", "method_spec", "reference_method", "resolve_method",
+           "state_matrix"]

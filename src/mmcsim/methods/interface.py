@@ -54,6 +54,8 @@ from typing import Any
 import numba
 import numpy as np
 from numba import types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 from mmcsim.records import Record, Var
 
@@ -101,7 +103,8 @@ METHOD_OUTPUT = Record("reference method output", [
         (3,)),
     _c("U_z", "V", "fundamental zero-sequence differential voltage added to u_diff* (read "
        "only if the method sets \"U_z\")"),
-    Var("P_und", "W", "vertical power request left undelivered, per phase", (3,)),
+    Var("P_und", "W", "vertical power request left undelivered, per phase (read with "
+        "control.U0_mode = residual)", (3,)),
     Var("undelivered", "W", "norm of the undelivered vertical power (the method's measure)"),
     Var("sigma_min", "V", "smallest singular value of the method's map from currents to "
         "vertical powers (W per A; 0 where it has none)"),
@@ -146,6 +149,43 @@ class MethodContext:
     control: Any
     kp_vertical: float
     T: float
+
+
+@intrinsic
+def state_matrix(typingctx, state, start, rows, cols):
+    """A C-contiguous ``(rows, cols)`` view of ``state[start:start + rows * cols]``.
+
+    For a method's scratch matrices in its 1-D ``state`` (compiled code only; no bounds
+    check, no copy). The same view as ``state[start:start + rows * cols].reshape((rows,
+    cols))``, at a fraction of its cost: numba's general reshape measured about 240
+    instructions per call, this builds the view's shape and strides directly (a few).
+
+    Parameters
+    ----------
+    state : ndarray of float64, 1-D, C-contiguous
+        The array.
+    start, rows, cols : int
+        First element and shape of the view.
+
+    Returns
+    -------
+    ndarray of float64, shape (rows, cols)
+    """
+    ret = types.Array(types.float64, 2, "C")
+
+    def codegen(context, builder, sig, args):
+        ary = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(ret)(context, builder)
+        intp = context.get_value_type(types.intp)
+        start_, rows_, cols_ = (context.cast(builder, a, t, types.intp)
+                                for a, t in zip(args[1:], sig.args[1:], strict=True))
+        item = context.get_constant(types.intp, 8)
+        populate_array(out, data=builder.gep(ary.data, [start_]),
+                       shape=[rows_, cols_], strides=[builder.mul(cols_, item), item],
+                       itemsize=intp(8), meminfo=ary.meminfo, parent=ary.parent)
+        return out._getvalue()
+
+    return ret(state, start, rows, cols), codegen
 
 
 def _no_params(ctx: MethodContext) -> np.ndarray:

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from mmcsim.methods.interface import ReferenceMethod
+from mmcsim.methods.interface import ReferenceMethod, state_matrix
 from mmcsim.methods.paper import builtin_conditioning
 from mmcsim.refcalc.limiter import UND_HOLD_FRAC
 from mmcsim.refcalc.method5 import (
@@ -66,7 +66,7 @@ def joint_kernel(inp, par, state, out):
         :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
     """
     o = state[_OUT:_MAT]
-    mat = state[_MAT:_WORK].reshape((3, 3))
+    mat = state_matrix(state, _MAT, 3, 3)
     work = state[_WORK:_XP]
     xp = state[_XP:STATE_SIZE]
     xp[0] = inp.Isum_p_prev.real

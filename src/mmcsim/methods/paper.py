@@ -8,7 +8,9 @@ the library kernel :func:`~mmcsim.refcalc.vertical.ac_additive_reference` runs (
 every phase, the whole solution scaled).
 
 Methods 1-4 leave the vertical power they do not deliver to the controller's U_diff^0DC loop;
-Method 0 sets U_diff^0DC to zero (it does not use it).
+Method 0 sets U_diff^0DC to zero (it does not use it). The per-phase undelivered power
+``out.P_und`` is filled when the run reads it (``control.U0_mode = "residual"``) and left at
+zero otherwise.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mmcsim.methods.interface import ReferenceMethod
+from mmcsim.methods.interface import ReferenceMethod, state_matrix
 from mmcsim.refcalc.conditioning import rcond_of
 from mmcsim.refcalc.limiter import REF_OUT_SIZE, RULES, damping_lambda, limited_reference_core
 from mmcsim.refcalc.vertical import (
@@ -28,9 +30,10 @@ from mmcsim.refcalc.vertical import (
 
 #: ``par`` layout: method (0-4), limiter mode (0: fixed limit with the library's scaling,
 #: 1: per-phase limits with a rule, the headroom limiter; 2: fixed limit with another rule),
-#: rule code (:data:`mmcsim.refcalc.limiter.RULES`), damping lambda (W/A), rank tolerance.
-PAR_METHOD, PAR_MODE, PAR_RULE, PAR_LAMBDA, PAR_RCOND = range(5)
-PAR_SIZE = 5
+#: rule code (:data:`mmcsim.refcalc.limiter.RULES`), damping lambda (W/A), rank tolerance,
+#: 1 if the run reads the per-phase undelivered power (``control.U0_mode = "residual"``).
+PAR_METHOD, PAR_MODE, PAR_RULE, PAR_LAMBDA, PAR_RCOND, PAR_UND = range(6)
+PAR_SIZE = 6
 #: ``state`` layout (scratch only, nothing is carried between updates): the matrix (3x4), the
 #: QR factors (4x4), the Householder vectors (3x4), eight vectors of four, the kernel output.
 _M, _A, _V, _W, _RO = 0, 12, 28, 40, 72
@@ -46,17 +49,17 @@ def paper_kernel(inp, par, state, out):
     inp : record
         :data:`~mmcsim.methods.interface.METHOD_INPUT`.
     par : ndarray
-        ``[method, limiter mode, rule, lambda, rcond]`` (:func:`paper_params`).
+        ``[method, limiter mode, rule, lambda, rcond, P_und wanted]`` (:func:`paper_params`).
     state : ndarray
         Scratch of :data:`STATE_SIZE` entries.
     out : record
         :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
     """
     method = int(par[PAR_METHOD])
-    M = state[_M:_A].reshape((3, 4))
-    A = state[_A:_V].reshape((4, 4))
-    v = state[_V:_W].reshape((3, 4))
-    w = state[_W:_RO].reshape((8, 4))
+    M = state_matrix(state, _M, 3, 4)
+    A = state_matrix(state, _A, 4, 4)
+    v = state_matrix(state, _V, 3, 4)
+    w = state_matrix(state, _W, 8, 4)
     ro = state[_RO:STATE_SIZE]
     if int(par[PAR_MODE]) == 0:
         _reference_core(method, inp.Ug_p, inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n,
@@ -74,8 +77,11 @@ def paper_kernel(inp, par, state, out):
     out.Isum_p = Isum_p
     out.Isum_n = Isum_n
     out.U0 = 0.0  # read only for Method 0, which does not use U_diff^0DC
-    undelivered_power(method, inp.Ug_p, inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n,
-                      inp.Z_arm, Isum_p, Isum_n, inp.P_ul, inp.I_dc, inp.U0, out.P_und)
+    if par[PAR_UND] != 0.0:
+        # the identity once more for the currents found (300 instructions): only when the
+        # U_diff^0DC loop runs on what the AC currents leave undelivered
+        undelivered_power(method, inp.Ug_p, inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n,
+                          inp.Z_arm, Isum_p, Isum_n, inp.P_ul, inp.I_dc, inp.U0, out.P_und)
     out.limited = ro[4]
     out.hold = ro[4]
     out.sigma_min = ro[5]
@@ -108,7 +114,8 @@ def paper_params(method: int):
         # the rank tolerance only changes the pseudoinverse methods; the 3x3 methods keep the
         # library's tolerance so that their singularities stay what the paper describes
         rcond = cc.pinv_rcond if method in (1, 3) else RCOND
-        return np.array([method, mode, RULES[rule], lam, rcond], dtype=np.float64)
+        und = 1.0 if cc.U0_mode == "residual" else 0.0
+        return np.array([method, mode, RULES[rule], lam, rcond, und], dtype=np.float64)
 
     return params
 

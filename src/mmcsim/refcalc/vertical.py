@@ -135,7 +135,7 @@ def _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n):
     return Ud_p, Ud_n
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P):
     """AC part of the identity (no U_diff^0DC term) as seen by ``method``; writes P[0..2]."""
     Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
