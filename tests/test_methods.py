@@ -242,3 +242,21 @@ def test_external_package_on_the_command_line(tmp_path):
              env)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "has no attribute 'nope'" in r.stderr and not (tmp_path / "c").exists()
+
+
+def test_state_matrix_is_the_reshaped_view():
+    from numba import njit
+
+    from mmcsim.methods import state_matrix
+
+    @njit
+    def both(state):
+        a = state_matrix(state, 3, 4, 5)
+        b = state[3:23].reshape((4, 5))
+        a[1, 2] = -1.0  # a view: writes reach the state
+        return a.copy(), b.copy()
+
+    state = np.arange(30.0)
+    a, b = both(state)
+    np.testing.assert_array_equal(a, b)
+    assert state[3 + 5 + 2] == -1.0 and a.shape == (4, 5)

@@ -16,15 +16,18 @@ Signal flow of :func:`controller_step`, every sampling period ``T_s`` (``docs/co
 5. **DC additive current references** ``I_sum^kDC* = (P_ac^k + P_t*/3 + dP^k) / U_dc`` with the
    per-phase AC power ``P_ac^k = Re(U_diff^k conj(I_s^k))`` from the extracted sequence phasors
    and the zero-sum horizontal distribution ``dP``.
-6. **U_diff^0DC** (Methods 1-4): PI (paper gains) on the unregulated estimate
-   ``-sum_k P_{u->l}^k* / (2 sum_k I_sum^kDC*)``, saturated at the bound that keeps the arm
-   references in ``[0, v_Csum]``. Method 0: zero.
-7. **AC additive current references** ``I_sum+``, ``I_sum-`` from the selected method
-   (:func:`mmcsim.refcalc.vertical.ac_additive_reference`), inside the limits of the AC additive
-   current limiter (:mod:`mmcsim.refcalc.limiter`: the allowed current of each phase from the
-   arm current, voltage and energy headroom, and the rule that brings the method's solution
-   inside it; ``limiter = "fixed"``: the library's single limit, as before issue 14). Method 5
-   allocates I_sum+, I_sum- and U_diff^0DC jointly inside the same per-phase limits.
+6. **The reference method** (:mod:`mmcsim.methods`, at the outer rate): the allowed AC
+   additive current of each phase from the AC additive current limiter
+   (:mod:`mmcsim.refcalc.limiter`: the arm current, voltage and energy headroom, or the fixed
+   ``I_sum_max`` with ``limiter = "fixed"``) and the U_diff^0DC bound that keeps the arm
+   references in ``[0, v_Csum]`` go into the method's input with the phasors and the power
+   requests; the method (the built-in number or the import path ``control.method``, called
+   through the address of its compiled kernel) returns ``I_sum+``, ``I_sum-`` and, if it
+   declares them, U_diff^0DC, the DC additive currents and a zero-sequence ``U_z``. A
+   non-finite output stops the run with an error.
+7. **U_diff^0DC**: the method's, clamped to the bound, if it sets it (Methods 0 and 5); else the
+   paper's PI on the unregulated estimate ``-sum_k P_{u->l}^k* / (2 sum_k I_sum^kDC*)`` (or on
+   the power the method leaves undelivered, ``U0_mode = "residual"``), saturated at the bound.
 8. **Additive current control**: PI + resonant at ``omega`` and ``2 omega`` per phase (tracks DC
    and the fundamental, rejects the double-frequency circulating current); ``u_sum* = U_dc -
    2 v_c*``.
