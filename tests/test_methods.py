@@ -256,7 +256,22 @@ def test_state_matrix_is_the_reshaped_view():
         a[1, 2] = -1.0  # a view: writes reach the state
         return a.copy(), b.copy()
 
+    @njit
+    def many(state, n):
+        # with reference counting on (numba's default), each view holds and drops a
+        # reference to the state: a view that dropped one it did not hold freed the state
+        t = 0.0
+        for _ in range(n):
+            v = state_matrix(state, 0, 2, 2)
+            v[0, 0] += 1.0
+            t += v[1, 1]
+        return t
+
     state = np.arange(30.0)
     a, b = both(state)
     np.testing.assert_array_equal(a, b)
     assert state[3 + 5 + 2] == -1.0 and a.shape == (4, 5)
+    s2 = np.zeros(8)
+    many(s2, 10000)
+    junk = [np.ones(8) for _ in range(1000)]  # would reuse a freed block
+    assert s2[0] == 10000.0 and all(j.sum() == 8.0 for j in junk)

@@ -54,6 +54,7 @@ from typing import Any
 import numba
 import numpy as np
 from numba import types
+from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
@@ -183,7 +184,9 @@ def state_matrix(typingctx, state, start, rows, cols):
         populate_array(out, data=builder.gep(ary.data, [start_]),
                        shape=[rows_, cols_], strides=[builder.mul(cols_, item), item],
                        itemsize=intp(8), meminfo=ary.meminfo, parent=ary.parent)
-        return out._getvalue()
+        # a view shares the state's memory: with reference counting on (a kernel compiled
+        # with numba's defaults) it holds a reference, as numba's own views do
+        return impl_ret_borrowed(context, builder, sig.return_type, out._getvalue())
 
     return ret(state, start, rows, cols), codegen
 
