@@ -8,7 +8,9 @@ The engine (:mod:`mmcsim.sim.kernel`) sees the converter only through
   (:func:`mmcsim.plant.arms.arms_insert`);
 - :func:`plant_step` — one step of the network with the insertion held, then the capacitor
   update; returns False if the state left its numerical bounds;
-- :func:`plant_neutral` — the AC neutral potential, for a recorded row.
+- :func:`plant_neutral` — the AC neutral potential, for a recorded row;
+- :func:`plant_record` — every submodule's insertion and voltage, for a recorded row (when
+  the run asks for the per-submodule recording).
 
 Each takes the :class:`Plant` whole: the compiled loop then never takes arrays out of the
 bundle itself, which would cost it an atomic reference-count update per array and call
@@ -36,6 +38,7 @@ from mmcsim.plant.arms import (
     MODELS,
     SUBMODULE,
     Submodules,
+    _value_at,
     arms_balance,
     arms_charge,
     arms_insert,
@@ -45,6 +48,7 @@ from mmcsim.plant.arms import (
 )
 from mmcsim.plant.circuit import NETWORK_STATE, network_record, network_step, neutral_potential
 from mmcsim.plant.params import MMCParams
+from mmcsim.plant.signals import SUBMODULE_SIGNALS
 from mmcsim.plant.steady import SteadyState
 from mmcsim.records import Record
 
@@ -65,11 +69,16 @@ class Plant(NamedTuple):
         One-element :data:`PLANT_STATE` record (modified by the run).
     sm : Submodules
         Per-submodule arrays (placeholders of shape (6, 1) for the arm-averaged model).
+    sub : ndarray, shape (rows, 6, N)
+        The per-submodule recording, records of
+        :data:`~mmcsim.plant.signals.SUBMODULE_SIGNALS` by recorded row, arm and submodule
+        index (:func:`plant_record`); shape (0, 6, 1) when the run does not record it.
     """
 
     net: np.ndarray
     st: np.ndarray
     sm: Submodules
+    sub: np.ndarray
 
 
 def build_plant(params: MMCParams, model: str, sorting: bool = True,
@@ -118,7 +127,25 @@ def build_plant(params: MMCParams, model: str, sorting: bool = True,
         arms_reset(r, sm)  # the sums of the per-submodule bookkeeping (v_sum re-summed)
     else:
         sm = make_submodules(np.zeros((6, 1)), np.full((6, 1), params.C_SM))
-    return Plant(net, st, sm)
+    return Plant(net, st, sm, submodule_recording(0, 1))
+
+
+def submodule_recording(rows: int, N: int) -> np.ndarray:
+    """An empty per-submodule recording (:attr:`Plant.sub`) of ``rows`` recorded rows.
+
+    Parameters
+    ----------
+    rows : int
+        Recorded rows (0: no recording).
+    N : int
+        Submodules per arm.
+
+    Returns
+    -------
+    ndarray, shape (rows, 6, N)
+        Zeroed records of :data:`~mmcsim.plant.signals.SUBMODULE_SIGNALS`.
+    """
+    return np.zeros((rows, 6, N), dtype=SUBMODULE_SIGNALS.dtype)
 
 
 def initial_state(params: MMCParams, ss: SteadyState, model: str) -> tuple:
@@ -223,6 +250,37 @@ def plant_neutral(p, ug):
         v_n in V.
     """
     return neutral_potential(p.net[0], p.st[0], ug)
+
+
+@njit(cache=True, _nrt=False)
+def plant_record(p, row):
+    """Write row ``row`` of the per-submodule recording, if it has that row.
+
+    Every submodule's insertion held over the coming step and its capacitor voltage, by
+    submodule index, O(N) per arm (:data:`~mmcsim.plant.signals.SUBMODULE_SIGNALS`). Nothing
+    is done when :attr:`Plant.sub` has no such row (a run that does not record it).
+
+    Parameters
+    ----------
+    p : Plant
+        The plant (per-submodule model when it records).
+    row : int
+        Recorded row.
+    """
+    if row >= p.sub.shape[0]:
+        return
+    st = p.st[0]
+    sm = p.sm
+    out = p.sub[row]
+    x, od, S = sm.x, sm.order, sm.S
+    for j in range(6):
+        Q = st.Q[j]
+        lo = st.lo[j]
+        hi = st.hi[j]
+        for q in range(st.N):
+            r = out[j, od[j, q]]
+            r.inserted = 1 if lo <= q < hi else 0
+            r.v_sm = _value_at(x, od, S, j, Q, lo, hi, q)
 
 
 @njit(cache=True, inline="always", _nrt=False)

@@ -4,6 +4,8 @@
 loop; :data:`MEASUREMENTS` is the subset the controller samples every ``T_s`` (the record
 ``meas`` the engine fills with :func:`mmcsim.plant.model.plant_measure`). Per-arm quantities
 are ordered ``ua, ub, uc, la, lb, lc`` (:data:`ARM_NAMES`), per-phase ones ``a, b, c``.
+:data:`SUBMODULE_SIGNALS` declares what the per-submodule recording (asked for with
+``record_submodules``, :func:`mmcsim.sim.engine.run_engine`) holds of every submodule.
 """
 
 from __future__ import annotations
@@ -31,3 +33,13 @@ PLANT_SIGNALS = Record("plant signals", [
 MEASUREMENTS = PLANT_SIGNALS.pick(
     ("t", "u_g", "i_s", "i_arm", "v_sum", "v_max", "v_min", "E_arm", "i_dc", "u_dc"),
     "measurements", "what the controller samples every T_s (written by plant_measure)")
+
+#: One submodule at one recorded row: the element type of the per-submodule recording, an
+#: array of shape (rows, 6, N) (dimensions time, arm, submodule; submodule = its index in the
+#: arm, the index of ``MMCParams.submodule_capacitances``) that the compiled loop fills at every
+#: recorded row when a run asks for it (:func:`mmcsim.plant.model.plant_record`).
+SUBMODULE_SIGNALS = Record("submodule signals", [
+    Var("inserted", "", "1 if the submodule is inserted over the plant step from t, 0 if "
+        "bypassed", dtype="i8"),
+    Var("v_sm", "V", "submodule capacitor voltage"),
+], doc="one submodule at one recorded row (per-submodule recording)")

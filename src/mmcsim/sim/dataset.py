@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from mmcsim.io.dataset import new_dataset
+from mmcsim.plant.signals import SUBMODULE_SIGNALS
 from mmcsim.records import Var
 from mmcsim.sim.engine import RunOutput
 from mmcsim.sim.signals import DERIVED, RECORD_ROW
@@ -47,8 +48,9 @@ def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
     Returns
     -------
     xarray.Dataset
-        Dimensions ``time``, ``phase`` (a, b, c) and ``arm`` (ua ... lc); attributes as in
-        :data:`mmcsim.io.dataset.RUN_ATTRS`.
+        Dimensions ``time``, ``phase`` (a, b, c) and ``arm`` (ua ... lc), and ``submodule``
+        for the per-submodule recording (:data:`mmcsim.plant.signals.SUBMODULE_SIGNALS`, when
+        the run has one); attributes as in :data:`mmcsim.io.dataset.RUN_ATTRS`.
     """
     rec = out.rec
     t = np.array(rec["t"], dtype=np.float64)
@@ -74,6 +76,10 @@ def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
     }
     for v in DERIVED:
         variables[v.name] = _var(v, derived[v.name])
+    if out.submodules is not None:
+        for v in SUBMODULE_SIGNALS:
+            variables[v.name] = (("arm", "submodule"), np.array(out.submodules[v.name]),
+                                 v.unit, v.description)
     ext = out.attrs.get("extremes", {})
     run_attrs = {
         "mmcsim_version": out.attrs.get("mmcsim_version", ""),

@@ -17,8 +17,9 @@ import numpy as np
 from mmcsim import __version__
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
+from mmcsim.io.budget import Estimate, check
 from mmcsim.plant.arms import MODELS
-from mmcsim.plant.model import Plant, build_plant
+from mmcsim.plant.model import Plant, build_plant, is_submodule, submodule_recording
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.records import set_fields
@@ -115,6 +116,10 @@ class RunOutput:
         Wall-clock duration of the compiled loop, s.
     attrs : dict
         Provenance: version, parameters, engine configuration, extremes.
+    submodules : ndarray or None
+        The per-submodule recording, shape (rows, 6, N), records of
+        :data:`mmcsim.plant.signals.SUBMODULE_SIGNALS` at the rows of ``rec``; None unless
+        the run asked for it (``record_submodules``).
     """
 
     rec: np.ndarray
@@ -126,6 +131,7 @@ class RunOutput:
     last_state: np.ndarray
     wall_time: float
     attrs: dict = field(default_factory=dict)
+    submodules: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -142,6 +148,7 @@ def run_engine(
     attrs: dict | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> RunOutput:
     """Run the compiled loop.
 
@@ -167,6 +174,10 @@ def run_engine(
         Raise :class:`SimulationError` when the state leaves its bounds.
     progress : callable, optional
         ``progress(t_done, t_end)`` is called after each of about 50 chunks of the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage at every recorded row
+        (per-submodule model only; 16 bytes per submodule and row, refused above the memory
+        limit of :data:`mmcsim.io.budget.LIMITS` before the run).
 
     Returns
     -------
@@ -176,6 +187,14 @@ def run_engine(
     if plant is None:
         plant = build_plant(params, cfg.model, cfg.sorting, ss=steady_state(params, op))
     lc, ls, rec = loop_records(params, cfg)
+    if record_submodules:
+        _check(is_submodule(plant), "record_submodules", record_submodules,
+               "False for the arm-averaged model (it has no submodules)")
+        n_sub = rec.shape[0] * 6 * params.N
+        check(Estimate("the per-submodule recording", memory_bytes=16.0 * n_sub,
+                       hint="raise sim.rec_dt, shorten sim.t_end or lower params.N"),
+              lift="call it with a smaller run")
+        plant = plant._replace(sub=submodule_recording(rec.shape[0], params.N))
     n_steps = int(lc[0]["n_steps"])
     ctrl_every = int(lc[0]["ctrl_every"])
     sched = np.ascontiguousarray(grid_schedule, dtype=np.float64)
@@ -216,6 +235,7 @@ def run_engine(
                                                               complex(op.U_g).imag]},
             **(attrs or {}),
         },
+        submodules=plant.sub[: int(lsr["ir"])] if record_submodules else None,
     )
     if code == BOUND_VIOLATED:
         msg = (f"run stopped at t = {last[0]:.6f} s: state outside numerical/physical bounds; "

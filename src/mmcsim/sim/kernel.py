@@ -13,7 +13,8 @@ converter control:
 4. **record** (every ``rec_dt``, and once more at the stop): the plant's state at the start of
    the step and the held controller output are written into one row of the record array
    (:data:`mmcsim.sim.signals.RECORD_ROW`); ``v_max``/``v_min`` hold the extremes of every
-   controller sample since the previous row;
+   controller sample since the previous row; a run that asks for it also records every
+   submodule's insertion and voltage (:func:`mmcsim.plant.model.plant_record`);
 5. **integrate**: the network advances one step with the insertion held and the charge of the
    step goes to the capacitors (:func:`mmcsim.plant.model.plant_step`, ``docs/theory.md``,
    "Integration"); a state outside the numerical bounds stops the run.
@@ -38,6 +39,7 @@ from mmcsim.plant.model import (
     plant_insert,
     plant_measure,
     plant_neutral,
+    plant_record,
     plant_step,
 )
 from mmcsim.plant.signals import MEASUREMENTS
@@ -146,6 +148,7 @@ def _record(row, ls, plant, t, ug, measured):
     row.v_n = v_n
     row.i_dc = meas.i_dc
     row.ctrl = ls.held.sig
+    plant_record(plant, ls.ir)
 
 
 @njit(cache=True, _nrt=False)

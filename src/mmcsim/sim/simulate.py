@@ -27,6 +27,7 @@ def simulate(
     config: Mapping[str, Any] | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> Result:
     """Run one closed-loop simulation from the steady state of the operating point.
 
@@ -52,6 +53,10 @@ def simulate(
         result records it in its status).
     progress : callable, optional
         ``progress(t_done, t_end)``, called about 50 times during the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage (variables ``inserted``
+        and ``v_sm``, dimensions time, arm, submodule; per-submodule model only,
+        :func:`mmcsim.sim.engine.run_engine`).
 
     Returns
     -------
@@ -72,7 +77,8 @@ def simulate(
     ctrl = paper_controller(params, op, control, ss, grid.frt_table(), sim.delay_samples)
     plant = build_plant(params, sim.model, sim.sorting, ss=ss)
     out = run_engine(params, sim, grid.voltage_table(), ctrl, op=op, plant=plant,
-                     raise_on_bound=raise_on_bound, progress=progress)
+                     raise_on_bound=raise_on_bound, progress=progress,
+                     record_submodules=record_submodules)
     resolved = {
         "params": params.to_dict(),
         "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},

@@ -203,7 +203,7 @@ class Scenario:
         return replace(self, **kw)
 
     def run(self, progress=None, raise_on_bound: bool = False,
-            allow_large: bool = False) -> Result:
+            allow_large: bool = False, record_submodules: bool = False) -> Result:
         """Simulate the scenario; the result carries the resolved configuration.
 
         Parameters
@@ -215,6 +215,9 @@ class Scenario:
         allow_large : bool
             Run even if the estimated memory, file size or time exceeds
             :data:`mmcsim.io.budget.LIMITS` (checked before anything is allocated).
+        record_submodules : bool
+            Also record every submodule's insertion and capacitor voltage at every recorded
+            row (per-submodule model; :func:`mmcsim.sim.simulate.simulate`).
 
         Returns
         -------
@@ -236,7 +239,8 @@ class Scenario:
             attrs={"scenario": self.name,
                    "fault_t_start_s": self.fault.t_start if faulted else -1.0,
                    "fault_t_clear_s": self.fault.t_clear if faulted else -1.0},
-            config=self.to_dict(), raise_on_bound=raise_on_bound, progress=progress)
+            config=self.to_dict(), raise_on_bound=raise_on_bound, progress=progress,
+            record_submodules=record_submodules)
 
     @classmethod
     def from_result(cls, res: Result) -> Scenario:
