@@ -105,13 +105,13 @@ def _records():
     from mmcsim.control.signals import CONTROL_OUTPUT, CONTROLLER_SIGNALS
     from mmcsim.plant.circuit import NETWORK
     from mmcsim.plant.model import PLANT_STATE
-    from mmcsim.plant.signals import MEASUREMENTS, PLANT_SIGNALS
+    from mmcsim.plant.signals import MEASUREMENTS, PLANT_SIGNALS, SUBMODULE_SIGNALS
     from mmcsim.sim.kernel import LOOP_CONFIG, LOOP_STATE
     from mmcsim.sim.signals import DERIVED, RECORD_ROW
 
     return [CONTROLLER_PARAMS, CONTROLLER_STATE, CONTROL_OUTPUT, CONTROLLER_SIGNALS, NETWORK,
-            PLANT_STATE, MEASUREMENTS, PLANT_SIGNALS, LOOP_CONFIG, LOOP_STATE, DERIVED,
-            RECORD_ROW]
+            PLANT_STATE, MEASUREMENTS, PLANT_SIGNALS, SUBMODULE_SIGNALS, LOOP_CONFIG,
+            LOOP_STATE, DERIVED, RECORD_ROW]
 
 
 @pytest.mark.parametrize("rec", _records(), ids=lambda r: r.name)
