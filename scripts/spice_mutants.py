@@ -16,9 +16,17 @@ switching). The unmutated tree runs first as the reference.
   submodules only, as if a bypassed submodule's conducting switch had none
   (``plant.model.plant_insert`` sets R_arm = (1 + dev) R_arm + n_ins R_on every step).
 
+Not a mutant but a candidate change, for the sag-timing finding of ``docs/validation.md``
+(run it with ``--t-fault 0.105``, where the sag is discontinuous):
+
+- ``grid_left_limit``: the last RK4 stage of a step takes the grid voltage of the segment
+  active at mid-step (its left limit at the step's end) instead of the segment that starts
+  at the step's end (``sim.kernel.run_loop``).
+
 Usage::
 
-    PYTHONPATH=src python scripts/spice_mutants.py [--only NAME ...] [--json FILE]
+    PYTHONPATH=src python scripts/spice_mutants.py [--only NAME ...] [--t-fault T]
+        [--json FILE]
 """
 
 from __future__ import annotations
@@ -36,8 +44,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 _RUN = r"""
 import json, sys
+from dataclasses import replace
 from mmcsim.validation.replay import replay, DEVIATIONS
-r = replay(DEVIATIONS)
+r = replay(replace(DEVIATIONS, t_fault=float(sys.argv[1])))
 print("RESULT " + json.dumps(r.summary()))
 """
 
@@ -67,10 +76,15 @@ MUTANTS = {
     "sorting_reversed": ("plant/arms.py", "        chg = i_arm[j] >= 0.0\n",
                          "        chg = i_arm[j] < 0.0  # MUTANT\n"),
     "bypass_resistance_dropped": None,  # built from the case's parameters
+    "grid_left_limit": ("sim/kernel.py",
+                        "grid_voltage_abc_cached(sched, t + dt, c2, s2, ls.ug_cache, ls.ug2)",
+                        "grid_voltage_abc_cached(sched, t + 0.5 * dt, c2, s2, ls.ug_cache, "
+                        "ls.ug2)"),
 }
 
 
-def run_tree(name: str, patch: tuple[str, str, str] | None, work: Path) -> dict:
+def run_tree(name: str, patch: tuple[str, str, str] | None, work: Path,
+             t_fault: float) -> dict:
     """Run the replay of DEVIATIONS with a (patched) copy of the package."""
     tree = work / name
     shutil.copytree(ROOT / "src" / "mmcsim", tree / "mmcsim",
@@ -83,8 +97,8 @@ def run_tree(name: str, patch: tuple[str, str, str] | None, work: Path) -> dict:
             raise SystemExit(f"{name}: the text to mutate is not in {rel} exactly once")
         f.write_text(text.replace(old, new))
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(work / f"{name}.nb")}
-    r = subprocess.run([sys.executable, "-c", _RUN], capture_output=True, text=True, env=env,
-                       cwd=work, check=False)
+    r = subprocess.run([sys.executable, "-c", _RUN, repr(t_fault)], capture_output=True,
+                       text=True, env=env, cwd=work, check=False)
     for line in r.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
@@ -95,14 +109,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", default=None, help="mutants to run (default: all)")
     ap.add_argument("--json", type=Path, default=None, help="write the summaries here")
+    ap.add_argument("--t-fault", type=float, default=0.1, help="fault inception, s")
     args = ap.parse_args()
-    names = ["unmutated", *(args.only or MUTANTS)]
+    names = ["unmutated", *(args.only or [m for m in MUTANTS if m != "grid_left_limit"])]
     out = {}
     with tempfile.TemporaryDirectory(prefix="mmcsim-mutants-") as tmp:
         for name in names:
             patch = None if name == "unmutated" else (
                 MUTANTS[name] if MUTANTS[name] is not None else _bypass_patch())
-            out[name] = s = run_tree(name, patch, Path(tmp))
+            out[name] = s = run_tree(name, patch, Path(tmp), args.t_fault)
             if "failed" in s:
                 print(f"{name}: run failed\n{s['failed']}")
                 continue

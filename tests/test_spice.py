@@ -3,8 +3,8 @@ ngspice"), and the per-submodule recording it replays.
 
 The replay tests need ngspice on PATH (Debian: ``apt-get install ngspice``) and are skipped
 without it; the netlist and recording tests run everywhere. Default run: N = 10 per arm,
-0.14 s through the fault inception at 0.1 s, both acceptance cases and one planted netlist
-error (about 30 s on the 2-core host); ``-m slow``: N = 20, 0.3 s, three cases.
+0.14 s through the fault inception at 0.1 s, both acceptance cases, and one planted netlist
+error; ``-m slow``: N = 20, 0.3 s, three cases (docs/validation.md has the runtimes).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def test_replay_agrees_within_bound(case):
 @needs_ngspice
 def test_replay_detects_a_swapped_arm_inductance(monkeypatch):
     # the netlist gets upper a's and lower a's impedance deviations swapped: 6.5 % of L_arm
-    case = replace(rp.DEVIATIONS, **SHORT)
+    case = replace(rp.DEVIATIONS, N=10, t_end=0.06, t_fault=0.04)
     write = rp.write_netlist
 
     def swapped(params, *args, **kw):
@@ -102,8 +102,8 @@ def test_submodule_recording_refused_for_the_averaged_model():
 
 
 def test_gate_corners_ramp_after_each_change():
-    c = gate_corners(np.array([1, 1, 0, 0, 1]), 2e-5, 1e-9)
-    assert c == [(0.0, 1), (4e-5, 1), (4e-5 + 2e-9, 0), (8e-5, 0), (8e-5 + 2e-9, 1)]
+    c = gate_corners(np.array([1, 1, 0, 0, 1]), 2e-5, 1e-5)
+    assert c == [(0.0, 1), (4e-5, 1), (4e-5 + 1e-5, 0), (8e-5, 0), (8e-5 + 1e-5, 1)]
 
 
 def test_grid_expression_is_the_schedule():

@@ -252,7 +252,7 @@ def plant_neutral(p, ug):
     return neutral_potential(p.net[0], p.st[0], ug)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def plant_record(p, row):
     """Write row ``row`` of the per-submodule recording, if it has that row.
 

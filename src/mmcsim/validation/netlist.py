@@ -14,28 +14,28 @@ run's parameters (not from mmcsim's network equations):
 - per phase the reactor ``R_s``, ``L_s`` and the grid voltage, a behavioural source holding
   each segment's phase phasor of the run's voltage schedule (the sag included) on
   ``[t_from, next t_from)``; the sources' star point is the AC neutral, tied to the midpoint
-  (``neutral = "earthed"``) or connected to it only through ``r_neutral``
-  (``"isolated"``; see below).
+  (``neutral = "earthed"``) or connected to nothing else (``"isolated"``).
 
 **Switching.** The gates replay the recorded insertion of the run
 (:data:`mmcsim.plant.signals.SUBMODULE_SIGNALS`, ``inserted``): mmcsim holds each
-submodule's state over a plant step, so a gate is piecewise linear with a ramp from
-``k dt`` to ``k dt + 2 ramp`` at every step boundary where the state changes. The switches
-change their resistance smoothly (logarithmically, ngspice's ``vh < 0``) while the gate
-crosses 0.5 -/+ ``smooth``, so the switching is centred ``ramp`` (1 ns) after the boundary.
-The corners of a gate are breakpoints: ngspice puts time points on them and restarts its
-integration there, so the state at the boundary (sampled for the comparison) is the one
-before the switching, and the fast numerical transient inside a ramp is never sampled.
+submodule's state over a plant step, so a gate is piecewise linear, with a ramp from the old
+to the new state starting at every step boundary ``k dt`` where the state changes. The
+switches are ngspice's ``sw`` with a negative hysteresis whose band covers the gate range
+but ``_BAND`` (1e-9) at each end: a switch leaves its state as soon as its gate leaves the
+end it sat at, so both switches of a submodule change at the first time point after the
+boundary, which is a breakpoint (a PWL corner): ngspice has a time point on it, restarts
+its integration there, and integrates the step after it with the new state, as if the
+switches changed exactly at ``k dt``. The state at the boundary (sampled for the comparison)
+is the one before the switching. The ramp itself (``ramp``, half a plant step) only keeps
+ngspice's first step after the breakpoint from being tiny (its matrix is then
+ill-conditioned: a capacitor's C/h against an off switch's 1e-9 S).
 
-**What differs from an ideal circuit, and why.** (1) The isolated neutral is tied to the
-midpoint through ``r_neutral`` (1 MOhm): the three reactors alone form an inductor cut-set,
-for which ngspice's modified nodal analysis is an index-2 problem (it stopped with "timestep
-too small" at large simultaneous switchings); the leakage is |v_n| / r_neutral, below 1 mA.
-(2) With ``R_on = 0`` (an ideal switch in mmcsim) the switches use ``r_on_ideal`` and each
-arm's series resistor is lowered by ``N r_on_ideal``: one switch of every submodule conducts
-at any time, so the arm's resistance is that of the run. (3) ``r_off`` leaks a bypassed
-capacitor's charge (time constant ``r_off C``) and bypasses an inserted one by
-``v / r_off``. ``docs/validation.md`` bounds each effect.
+**What differs from an ideal circuit, and why.** (1) With ``R_on = 0`` (an ideal switch in
+mmcsim) the switches use ``r_on_ideal`` and each arm's series resistor is lowered by
+``N r_on_ideal``: one switch of every submodule conducts at any time, so the arm's resistance
+is that of the run. (2) ``r_off`` leaks a bypassed capacitor's charge (time constant
+``r_off C``) and bypasses an inserted one by ``v / r_off``. ``docs/validation.md`` bounds
+both.
 
 **Segments.** ngspice evaluates a PWL source by a search from its first corner, so a long
 replay is split into segments (:func:`write_netlist` writes one): each starts from a
@@ -54,6 +54,9 @@ from mmcsim.plant.params import MMCParams
 from mmcsim.plant.signals import ARM_NAMES, PHASE_NAMES
 from mmcsim.refcalc.sequences import seq_to_abc
 
+#: Gate distance from 0 or 1 at which a switch leaves its state (the width of the ends of
+#: its negative hysteresis band; see the module docstring).
+_BAND = 1e-9
 #: File the netlist's control block writes (in ngspice's working folder).
 OUTPUT_RAW = "output.raw"
 #: Corners per line of a PWL source.
@@ -74,11 +77,6 @@ class SpiceOptions:
         restarts with backward Euler at every breakpoint (every switching instant).
     reltol, abstol, vntol : float
         ngspice's relative tolerance, current tolerance (A) and voltage tolerance (V).
-    pivrel : float
-        ngspice's relative pivot threshold of its sparse LU (default there 1e-3). The
-        conductances of a netlist span 1e-9 S (an off switch) to 1e3 S (an on switch);
-        with the default threshold ngspice stopped ("timestep too small") at some large
-        simultaneous switchings, with 1e-2 it does not (``docs/validation.md``).
     trtol : float
         ngspice's factor on its truncation-error estimate. The default 1e4 switches that
         step control off: the step is ``max_step`` (shorter only after a breakpoint), and the
@@ -87,13 +85,8 @@ class SpiceOptions:
         Off-state resistance of a switch, ohm.
     r_on_ideal : float
         On-state resistance used when the run's ``R_on`` is 0, ohm.
-    r_neutral : float
-        Resistance from an isolated neutral to the DC midpoint, ohm.
     ramp : float
-        Half-width of a gate ramp, s.
-    smooth : float
-        Half-width of the gate range over which a switch's resistance moves between its on
-        and off values (ngspice's ``vh = -smooth``; 0: it jumps at 0.5).
+        Duration of a gate ramp, s (below the plant step; the switches change at its start).
     segment_steps : int
         Plant steps per ngspice run (segment) of a replay.
     """
@@ -103,18 +96,15 @@ class SpiceOptions:
     reltol: float = 1e-6
     abstol: float = 1e-9
     vntol: float = 1e-6
-    pivrel: float = 1e-2
     trtol: float = 1e4
     r_off: float = 1e9
     r_on_ideal: float = 1e-3
-    r_neutral: float = 1e6
-    ramp: float = 1e-9
-    smooth: float = 0.4
+    ramp: float = 1e-5
     segment_steps: int = 250
 
     def __post_init__(self) -> None:
-        for name in ("max_step", "reltol", "abstol", "vntol", "pivrel", "trtol", "r_off",
-                     "r_on_ideal", "r_neutral", "ramp"):
+        for name in ("max_step", "reltol", "abstol", "vntol", "trtol", "r_off", "r_on_ideal",
+                     "ramp"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)
                                            and v > 0):
@@ -198,20 +188,20 @@ def gate_corners(states: np.ndarray, dt: float, ramp: float) -> list[tuple[float
     dt : float
         Plant step, s.
     ramp : float
-        Half-width of a ramp, s.
+        Duration of a ramp, s (below ``dt``).
 
     Returns
     -------
     list of (float, int)
         ``(t, gate)``: the gate is ``states[0]`` from t = 0 and ramps from ``k dt`` to
-        ``k dt + 2 ramp`` at every k where the state changes.
+        ``k dt + ramp`` at every k where the state changes.
     """
     s = np.asarray(states, dtype=np.int64)
     out = [(0.0, int(s[0]))]
     for k in np.flatnonzero(s[1:] != s[:-1]) + 1:
         t = k * dt
         out.append((t, int(s[k - 1])))
-        out.append((t + 2.0 * ramp, int(s[k])))
+        out.append((t + ramp, int(s[k])))
     return out
 
 
@@ -307,6 +297,9 @@ def write_netlist(params: MMCParams, grid_table: np.ndarray, dt: float, inserted
     if opts.max_step > dt * (1 + 1e-12):
         raise ValueError(f"parameter 'max_step' = {opts.max_step!r} is not allowed: must be "
                          f"<= the run's plant step {dt!r} s")
+    if opts.ramp >= dt:
+        raise ValueError(f"parameter 'ramp' = {opts.ramp!r} is not allowed: must be below the "
+                         f"run's plant step {dt!r} s")
     C = params.submodule_capacitances()
     f = 1.0 + np.asarray(params.arm_z_dev, dtype=float)
     ideal = params.R_on == 0.0
@@ -319,11 +312,11 @@ def write_netlist(params: MMCParams, grid_table: np.ndarray, dt: float, inserted
     t_end = n_steps * dt
     L = [f"* {title}",
          f"* N = {N} submodules per arm; {n_steps} plant steps of {dt!r} s from t = {t0!r} s"]
-    # vh < 0: the resistance moves smoothly between ron and roff while the gate crosses
-    # 0.5 -/+ smooth, inside its ramp
+    # negative hysteresis over the gate range but _BAND at each end: a switch changes as soon
+    # as its gate leaves the end it sat at (module docstring)
+    vh = _f(-(0.5 - _BAND))
     for name, vt in (("sw_ins", 0.5), ("sw_byp", -0.5)):
-        L.append(f".model {name} sw vt={vt} vh={_f(-opts.smooth)} ron={_f(R_sw)} "
-                 f"roff={_f(opts.r_off)}")
+        L.append(f".model {name} sw vt={vt} vh={vh} ron={_f(R_sw)} roff={_f(opts.r_off)}")
     # DC poles: U_dc/2 from the midpoint (node 0), each behind R_dc and L_dc; the pole
     # current flows from the + source to the upper arms and from the lower arms to the -
     L.append(f"V_dcp dcp 0 DC {_f(0.5 * params.U_dc)}")
@@ -366,8 +359,6 @@ def write_netlist(params: MMCParams, grid_table: np.ndarray, dt: float, inserted
         L.append(f"L_s_{ph} z_{ph} w_{ph} {_f(params.L_s)} IC={_f(state.i_s[k])}")
         L.append(f"B_g_{ph} w_{ph} {neutral} V = "
                  f"{grid_expression(grid_table, k, params.omega, t0)}")
-    if neutral == "n":
-        L.append(f"R_neutral n 0 {_f(opts.r_neutral)}")
     # breakpoints where the grid schedule changes (a PWL source's corners are breakpoints)
     seg = [float(t) - t0 for t in grid_table[1:, 0] if 0.0 < float(t) - t0 < t_end]
     L += _pwl("V_brk", "brk", [(0.0, 0)] + [(t, 0) for t in seg] + [(t_end, 0)])
@@ -383,8 +374,7 @@ def write_netlist(params: MMCParams, grid_table: np.ndarray, dt: float, inserted
     for i in range(0, len(save), 10):
         L.append(".save " + " ".join(save[i:i + 10]))
     L.append(f".options method={opts.method} reltol={_f(opts.reltol)} "
-             f"abstol={_f(opts.abstol)} vntol={_f(opts.vntol)} pivrel={_f(opts.pivrel)} "
-             f"trtol={_f(opts.trtol)}")
+             f"abstol={_f(opts.abstol)} vntol={_f(opts.vntol)} trtol={_f(opts.trtol)}")
     L.append(f".tran {_f(dt)} {_f(t_end)} 0 {_f(opts.max_step)} uic")
     # the saved vectors, interpolated linearly onto the plant steps, into OUTPUT_RAW
     L += [".control", "set filetype=binary", "run", "linearize", f"write {OUTPUT_RAW}",

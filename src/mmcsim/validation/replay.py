@@ -127,7 +127,7 @@ EARTHED_DC_RL = ReplayCase(name="earthed, R_dc 0.5 ohm, L_dc 5 mH", neutral="ear
 
 
 def error_bound(params: MMCParams, dt: float, t_end: float, opts: SpiceOptions,
-                v_n_max: float, i_peak: float, v_peak: float, n_switchings: int) -> dict:
+                i_peak: float, v_peak: float, n_switchings: int) -> dict:
     """The a-priori bound of the difference mmcsim - ngspice, relative to a signal's peak.
 
     Every term is a worst case (``docs/validation.md`` derives them); their sum is the bound
@@ -136,7 +136,7 @@ def error_bound(params: MMCParams, dt: float, t_end: float, opts: SpiceOptions,
     frequencies are at most ``w = max_j sqrt(S_j / L_j)`` (S_j the arm's elastance with
     every submodule inserted; the reactors and DC poles only add inductance); at the
     switching instants both restart (mmcsim's steps end there, ngspice's breakpoints are
-    there).
+    there and its switches change right after them).
 
     Parameters
     ----------
@@ -146,8 +146,6 @@ def error_bound(params: MMCParams, dt: float, t_end: float, opts: SpiceOptions,
         Plant step and run length, s.
     opts : SpiceOptions
         ngspice settings.
-    v_n_max : float
-        Largest |AC neutral potential| of the run, V (isolated neutral).
     i_peak, v_peak : float
         Peak arm current (A) and peak submodule voltage (V) of the run.
     n_switchings : int
@@ -156,13 +154,12 @@ def error_bound(params: MMCParams, dt: float, t_end: float, opts: SpiceOptions,
     Returns
     -------
     dict of str to float
-        ``omega_max`` (rad/s) and the terms ``rk4`` (mmcsim, (w dt)^5 / 120 per step),
-        ``bdf2`` (ngspice, (2/9) (w h)^3 per step of h = max_step), ``restart`` (a backward
-        Euler step of at most ``2 ramp`` at every switching instant, (w 2 ramp)^2 / 2),
-        ``timing`` (the switches move ``ramp`` late: ramp x the largest rate of change),
-        ``leakage`` (r_off: T / (r_off C_min) and v_peak / (r_off i_peak)),
-        ``neutral`` (|v_n| / r_neutral / i_peak), ``sampling`` ((w h)^2 / 8, linear
-        interpolation between ngspice's points), ``total``.
+        ``omega_max`` (rad/s); the terms ``rk4`` (mmcsim, (w dt)^5 / 120 per step),
+        ``bdf2`` (ngspice, (2/9) (w h)^3 per step of h = max_step), ``restart`` (one
+        backward Euler step of at most h / 10 after every switching instant,
+        (w h / 10)^2 / 2 each), ``leakage`` (r_off: T / (r_off C_min) and
+        v_peak / (r_off i_peak)), ``sampling`` ((w h)^2 / 8, linear interpolation between
+        ngspice's points); and their sum, ``total``.
     """
     C = params.submodule_capacitances()
     _, L6 = params.arm_RL()
@@ -173,14 +170,8 @@ def error_bound(params: MMCParams, dt: float, t_end: float, opts: SpiceOptions,
     terms = {
         "rk4": n * (w * dt) ** 5 / 120.0,
         "bdf2": (t_end / h) * (2.0 / 9.0) * (w * h) ** 3,
-        "restart": n_switchings * 0.5 * (w * 2.0 * opts.ramp) ** 2,
-        # the arm voltage and the capacitor voltages move ramp late: error <= ramp x their
-        # largest rate, U_dc / L_min on a current, i_peak / C_min on a capacitor voltage
-        "timing": opts.ramp * max(params.U_dc / float(L6.min()) / i_peak,
-                                  i_peak / float(C.min()) / v_peak),
+        "restart": n_switchings * 0.5 * (w * 0.1 * h) ** 2,
         "leakage": t_end / (opts.r_off * float(C.min())) + v_peak / (opts.r_off * i_peak),
-        "neutral": (v_n_max / opts.r_neutral / i_peak) if params.neutral == "isolated"
-        else 0.0,
         "sampling": (w * h) ** 2 / 8.0,
     }
     terms["total"] = sum(terms.values())
@@ -341,8 +332,7 @@ def replay(case: ReplayCase = NOMINAL, opts: SpiceOptions | None = None,
     i_peak = float(np.abs(mm["i_arm"]).max())
     v_peak = float(np.abs(mm["v_sm"]).max())
     n_sw = int(np.any(ins[1:n_steps] != ins[: n_steps - 1], axis=(1, 2)).sum())
-    bound = error_bound(p, dt, n_steps * dt, opts, float(np.abs(ds["v_n"].values).max()),
-                        i_peak, v_peak, n_sw)
+    bound = error_bound(p, dt, n_steps * dt, opts, i_peak, v_peak, n_sw)
     state = CircuitState.from_arms(mm["v_sm"][0], mm["i_arm"][0])
     spice = {"v_sm": [mm["v_sm"][:1]], "i_arm": [mm["i_arm"][:1]], "i_s": [mm["i_s"][:1]],
              "i_dc": [mm["i_dc"][:1]]}
