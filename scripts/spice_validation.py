@@ -75,7 +75,7 @@ def figure(runs: list[Replay], path: Path) -> None:
             ax[2].semilogy(rr.t * 1e3, np.maximum(d, 1e-12), style, color=c, lw=0.7,
                            label=f"{g}, {rr.case.name}")
         ax[2].axhline(rr.bound["total"], color="k", ls=style, lw=0.8)
-    ax[2].set_ylim(1e-9, 1e-2)
+    ax[2].set_ylim(1e-9, 1e-1)
     ax[2].set_ylabel("|mmcsim - ngspice| / peak")
     ax[2].set_xlabel("time (ms)")
     ax[2].legend(fontsize=6.5, ncol=3, loc="upper left")

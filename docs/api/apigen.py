@@ -29,7 +29,7 @@ ALIASES: dict[str, str] = {}
 PACKAGE_ORDER = ["mmcsim", "mmcsim.api", "mmcsim.refcalc", "mmcsim.plant", "mmcsim.control",
                  "mmcsim.faults", "mmcsim.sim", "mmcsim.studies", "mmcsim.results",
                  "mmcsim.plots", "mmcsim.io", "mmcsim.sweep", "mmcsim.config", "mmcsim.cli",
-                 "mmcsim.records"]
+                 "mmcsim.validation", "mmcsim.records"]
 
 #: Constants whose value repr is longer than this are shown without their value.
 MAX_VALUE_REPR = 90

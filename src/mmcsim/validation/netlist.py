@@ -73,8 +73,9 @@ class SpiceOptions:
         Largest time step of ngspice's integration, s (``.tran`` TMAX); at most the run's
         plant step.
     method : {"gear", "trap"}
-        Integration method: ``gear`` (BDF2, ngspice's ``maxord`` 2) by default; ngspice
-        restarts with backward Euler at every breakpoint (every switching instant).
+        Integration method: ``gear`` (BDF2, ngspice's default ``maxord`` 2); ngspice
+        restarts with backward Euler at every breakpoint (every switching instant). ``trap``
+        is accepted but did not finish a 0.3 s replay in 20 min (``docs/validation.md``).
     reltol, abstol, vntol : float
         ngspice's relative tolerance, current tolerance (A) and voltage tolerance (V).
     trtol : float
@@ -168,12 +169,38 @@ def _f(x: float) -> str:
 
 
 def arm_nodes(j: int, N: int) -> list[str]:
-    """Chain nodes of arm ``j``: the top of submodule 0 ... the bottom of submodule N-1."""
+    """Chain nodes of an arm: the top of submodule 0 ... the bottom of submodule N-1.
+
+    Parameters
+    ----------
+    j : int
+        Arm (0-5: upper a, b, c, lower a, b, c).
+    N : int
+        Submodules per arm.
+
+    Returns
+    -------
+    list of str
+        N + 1 node names; node i is the top of submodule i and the bottom of i - 1.
+    """
     return [f"s_{ARM_NAMES[j]}_{i}" for i in range(N + 1)]
 
 
 def capacitor_nodes(j: int, i: int) -> tuple[str, str]:
-    """(positive, negative) node of the capacitor of submodule ``i`` of arm ``j``."""
+    """The positive and negative node of a submodule's capacitor.
+
+    Parameters
+    ----------
+    j : int
+        Arm (0-5).
+    i : int
+        Submodule index in the arm.
+
+    Returns
+    -------
+    (str, str)
+        The capacitor's positive node and its negative node (the submodule's bottom).
+    """
     a = ARM_NAMES[j]
     return f"c_{a}_{i}", f"s_{a}_{i + 1}"
 
@@ -285,7 +312,8 @@ def write_netlist(params: MMCParams, grid_table: np.ndarray, dt: float, inserted
     Raises
     ------
     ValueError
-        If the arrays do not match ``params.N``, or ``opts.max_step > dt``.
+        If the arrays do not match ``params.N``, ``opts.max_step > dt``, ``opts.ramp >= dt``
+        or ``N opts.r_on_ideal`` exceeds the arm resistance.
     """
     opts = opts or SpiceOptions()
     N = params.N

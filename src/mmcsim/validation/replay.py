@@ -8,7 +8,7 @@ other (each segment starts from the state ngspice reached at the end of the prev
 and compares at every plant step:
 
 - every submodule's capacitor voltage, the six arm currents, the two DC pole currents and
-  the three grid currents: max |mmcsim - ngspice| / max |mmcsim| per group;
+  the three grid currents: ``max abs(mmcsim - ngspice) / max abs(mmcsim)`` per group;
 - the balancing law, on ngspice's voltages and currents: at every balancing instant a
   charging arm (i >= 0) has inserted its n lowest-voltage submodules and a discharging arm
   its n highest (the largest violation, relative to the peak submodule voltage). The
@@ -45,9 +45,10 @@ from mmcsim.validation.ngspice import NgspiceError, ngspice_version, run_ngspice
 
 #: Submodules per arm of the paper's converter (Table II), whose arm capacitance
 #: C_SM / N a reduced-N case keeps.
-N_PAPER = 433
-#: On-state resistance of one of the paper's 433 submodules in the R_on case, ohm (about
-#: that of a press-pack IGBT module); a reduced-N case keeps the arm's N R_on.
+N_PAPER = MMCParams().N
+#: On-state resistance of one of the paper's submodules in the R_on case, ohm (the value of
+#: the other per-submodule checks, ``docs/validation.md`` §2b); a reduced-N case keeps the
+#: arm's N R_on.
 R_ON_PAPER = 1e-3
 
 
@@ -190,7 +191,7 @@ class Replay:
     options : SpiceOptions
         ngspice settings.
     errors : dict of str to float
-        max |mmcsim - ngspice| / max |mmcsim| over the run: ``v_sm`` (every capacitor),
+        ``max abs(mmcsim - ngspice) / max abs(mmcsim)`` over the run: ``v_sm`` (every capacitor),
         ``i_arm`` (six arms), ``i_dc`` (both poles), ``i_s`` (grid).
     worst : dict of str to tuple
         Where each group's largest difference is: (time s, component).
@@ -227,7 +228,7 @@ class Replay:
 
 
 def relative_errors(ref: dict, other: dict, t: np.ndarray) -> tuple[dict, dict]:
-    """The largest |ref - other| / max |ref| of each group, and where it is.
+    """The largest ``abs(ref - other) / max abs(ref)`` of each group, and where it is.
 
     Parameters
     ----------
@@ -266,7 +267,7 @@ def sorting_violation(v: np.ndarray, i_arm: np.ndarray, inserted: np.ndarray,
     instants : ndarray of int
         Balancing instants (steps).
     i_min : float
-        Arms with |i| below this are skipped (the sign of a current within the comparison's
+        Arms with ``abs(i)`` below this are skipped (the sign of a current within the comparison's
         accuracy of zero is not known), A.
 
     Returns
@@ -377,5 +378,5 @@ def replay(case: ReplayCase = NOMINAL, opts: SpiceOptions | None = None,
             "segments": math.ceil(n_steps / opts.segment_steps), "n_steps": n_steps,
             "switching_instants": n_sw, "v_sm_peak_V": v_peak, "i_arm_peak_A": i_peak,
             "v_sm_ripple_V": float(np.ptp(mm["v_sm"], axis=0).max()),
-            "status": res.status, "stop_time_s": res.stop_time}
+            "status": res.status, "stop_time_s": res.stop_time, "trip_cause": res.trip_cause}
     return Replay(case, opts, errors, worst, bound, viol / v_peak, t, mm, sp, info)
