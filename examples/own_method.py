@@ -39,8 +39,10 @@ ap.add_argument("--short", action="store_true", default=bool(os.environ.get("MMC
 ap.add_argument("--out", default="out/examples")
 args, _ = ap.parse_known_args()
 out = Path(args.out)
-# the module of the method must import: here it sits beside this script
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# the module of the method must import: here it sits beside this script (sphinx-gallery runs
+# the script in its own folder without ``__file__``)
+here = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+sys.path.insert(0, str(here))
 
 # %%
 # The method, checked before any run
