@@ -5,7 +5,8 @@ One module per command, imported directly: :mod:`~mmcsim.cli.run` (one scenario)
 (figures from saved results), :mod:`~mmcsim.cli.export` (COMTRADE, CSV),
 :mod:`~mmcsim.cli.compare` (reference methods 0-5 at one operating point),
 :mod:`~mmcsim.cli.reproduce` (the paper's comparison), :mod:`~mmcsim.cli.sweep` and
-:mod:`~mmcsim.cli.map` (parameter sweeps and survival maps). Each module defines ``NAME``,
+:mod:`~mmcsim.cli.map` (parameter sweeps and survival maps), :mod:`~mmcsim.cli.score` (the
+standard bench of a reference method). Each module defines ``NAME``,
 ``HELP``, ``DESCRIPTION``, ``EPILOG``, ``add_arguments(parser)`` and ``main(args) -> int``;
 the library keeps the plain functions (``reproduce``, ``run_sweep``, ``make_maps``, ...).
 
@@ -33,6 +34,7 @@ from mmcsim.cli import map as _map
 from mmcsim.cli import plot as _plot
 from mmcsim.cli import reproduce as _reproduce
 from mmcsim.cli import run as _run
+from mmcsim.cli import score as _score
 from mmcsim.cli import sweep as _sweep
 from mmcsim.cli._common import (
     EXIT_CODES_HELP,
@@ -51,7 +53,7 @@ from mmcsim.config import DEFAULT_REC_DT
 # list() or map().
 
 #: The commands, in the order of ``mmcsim --help``.
-COMMANDS = (_run, _list, _plot, _export, _compare, _reproduce, _sweep, _map)
+COMMANDS = (_run, _list, _plot, _export, _compare, _reproduce, _sweep, _map, _score)
 
 __all__ = [
     "COMMANDS",
@@ -188,6 +190,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code.
     """
     argv = [*(sys.argv[1:] if argv is None else argv)]
+    # a reference method given by import path (--method pkg.mod:fn) may live in the current
+    # folder, as with ``python -m``; appended, so it never shadows an installed package
+    cwd = os.getcwd()
+    if cwd not in sys.path and "" not in sys.path:
+        sys.path.append(cwd)
     try:
         parser = build_parser(argv)  # imports the command's modules: may take a second
         args = parser.parse_args(argv)

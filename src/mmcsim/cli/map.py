@@ -19,8 +19,9 @@ DESCRIPTION = (
     "Draw the fault-survival maps of a sweep folder (results.csv and study.json, checked "
     "before drawing), or run a built-in map study first (--preset)."
 )
-EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n\n"
-          + EXIT_CODES_HELP)
+EPILOG = ("example:\n  mmcsim map --preset sequence --out map_out\n  mmcsim map sweep_out\n"
+          "  mmcsim map --preset sequence --methods 4,5,mypkg.methods:damped_ls\n"
+          "  mmcsim map sweep_out --bound yes --jobs 2\n\n" + EXIT_CODES_HELP)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -45,11 +46,19 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "|U-|/|U+| x angle) or 'bollen' (methods x type C-G x V x phase)")
     p.add_argument("--resolution", choices=("coarse", "fine", "dense"), default="coarse",
                    help="grid of the preset (default coarse)")
+    p.add_argument("--methods", "--method", dest="methods", default="0,1,2,3,4,5",
+                   metavar="METHODS",
+                   help="comma-separated methods of the preset: 0-5 and import paths "
+                        "package.module:function (default 0,1,2,3,4,5)")
     p.add_argument("--out", "-o", default=None, metavar="DIR",
                    help="output folder of the preset sweep (default: map_<preset>_"
                         "<resolution>)")
     p.add_argument("--format", default="png", choices=("png", "pdf", "svg"),
                    help="figure format (default png)")
+    p.add_argument("--bound", default="auto", choices=("auto", "yes", "no"),
+                   help="the physical balance bound on the maps: 'auto' (default) draws it "
+                        "when the folder has bound.csv, 'yes' computes the missing rows first "
+                        "(10-20 s per distinct sag, --jobs workers), 'no' leaves it out")
     add_run_options(p)
     return p
 
@@ -73,8 +82,17 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.sweep.study import preset_study
 
     check_run_options(args)
+    from mmcsim.methods import method_spec
+
+    methods = tuple(method_spec(m.strip()) for m in str(args.methods).split(",") if m.strip())
+    if not methods:
+        raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: name at "
+                         "least one method")
+    if args.preset is None and str(args.methods) != "0,1,2,3,4,5":
+        raise ValueError("parameter '--methods' is allowed with --preset only (a sweep "
+                         "folder's methods are in its study)")
     if args.preset is not None:
-        study = preset_study(args.preset, args.resolution)
+        study = preset_study(args.preset, args.resolution, methods=methods)
         given = args.out or args.folder
         folder = user_path(given, "--out") if given else Path(name_component(study.name))
         check_output_folder(folder)
@@ -84,6 +102,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         raise ValueError("give the output folder of a sweep, or --preset sequence|bollen")
     check_sweep_folder(folder)
-    for f in make_maps(folder, fmt=args.format):
+    n_jobs = args.jobs if args.jobs else 1
+    for f in make_maps(folder, fmt=args.format, bound=args.bound, n_jobs=n_jobs):
         print(f"wrote {f}")
     return EXIT_OK

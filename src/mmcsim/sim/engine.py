@@ -18,12 +18,22 @@ from mmcsim import __version__
 from mmcsim._text import shown
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
+from mmcsim.io.budget import Estimate, check
+from mmcsim.methods.compiled import describe_record, method_at, nonfinite_outputs
 from mmcsim.plant.arms import MODELS
-from mmcsim.plant.model import Plant, build_plant
+from mmcsim.plant.model import Plant, build_plant, is_submodule, submodule_recording
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.records import set_fields
-from mmcsim.sim.kernel import BOUND_VIOLATED, LOOP_CONFIG, LOOP_STATE, STATUS, TRIPPED, run_loop
+from mmcsim.sim.kernel import (
+    BOUND_VIOLATED,
+    LOOP_CONFIG,
+    LOOP_STATE,
+    METHOD_FAILED,
+    STATUS,
+    TRIPPED,
+    run_loop,
+)
 from mmcsim.sim.signals import RECORD_ROW
 
 
@@ -133,6 +143,10 @@ class RunOutput:
         Wall-clock duration of the compiled loop, s.
     attrs : dict
         Provenance: version, parameters, engine configuration, extremes.
+    submodules : ndarray or None
+        The per-submodule recording, shape (rows, 6, N), records of
+        :data:`mmcsim.plant.signals.SUBMODULE_SIGNALS` at the rows of ``rec``; None unless
+        the run asked for it (``record_submodules``).
     """
 
     rec: np.ndarray
@@ -144,10 +158,15 @@ class RunOutput:
     last_state: np.ndarray
     wall_time: float
     attrs: dict = field(default_factory=dict)
+    submodules: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
     """A numerical blow-up or a state outside physical bounds stopped the run."""
+
+
+class MethodFailure(SimulationError):
+    """The reference method returned a non-finite output during the run."""
 
 
 def run_engine(
@@ -160,6 +179,7 @@ def run_engine(
     attrs: dict | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> RunOutput:
     """Run the compiled loop.
 
@@ -185,6 +205,10 @@ def run_engine(
         Raise :class:`SimulationError` when the state leaves its bounds.
     progress : callable, optional
         ``progress(t_done, t_end)`` is called after each of about 50 chunks of the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage at every recorded row
+        (per-submodule model only; 16 bytes per submodule and row, refused above the memory
+        limit of :data:`mmcsim.io.budget.LIMITS` before the run).
 
     Returns
     -------
@@ -194,6 +218,14 @@ def run_engine(
     if plant is None:
         plant = build_plant(params, cfg.model, cfg.sorting, ss=steady_state(params, op))
     lc, ls, rec = loop_records(params, cfg)
+    if record_submodules:
+        _check(is_submodule(plant), "record_submodules", record_submodules,
+               "False for the arm-averaged model (it has no submodules)")
+        n_sub = rec.shape[0] * 6 * params.N
+        check(Estimate("the per-submodule recording", memory_bytes=16.0 * n_sub,
+                       hint="raise sim.rec_dt, shorten sim.t_end or lower params.N"),
+              lift="call it with a smaller run")
+        plant = plant._replace(sub=submodule_recording(rec.shape[0], params.N))
     n_steps = int(lc[0]["n_steps"])
     ctrl_every = int(lc[0]["ctrl_every"])
     sched = np.ascontiguousarray(grid_schedule, dtype=np.float64)
@@ -234,6 +266,7 @@ def run_engine(
                                                               complex(op.U_g).imag]},
             **(attrs or {}),
         },
+        submodules=plant.sub[: int(lsr["ir"])] if record_submodules else None,
     )
     if code == BOUND_VIOLATED:
         msg = (f"run stopped at t = {last[0]:.6f} s: state outside numerical/physical bounds; "
@@ -242,6 +275,13 @@ def run_engine(
         out.attrs["bound_violation"] = msg
         if raise_on_bound:
             raise SimulationError(msg)
+    if code == METHOD_FAILED:
+        m = method_at(ctrl.method)
+        name = m.name if m is not None else "?"
+        bad = nonfinite_outputs(ctrl.m_out[0], m.sets if m is not None else ())
+        raise MethodFailure(
+            f"reference method {name!r} returned a non-finite {', '.join(bad) or 'output'} "
+            f"at t = {last[0]:.6f} s; its inputs: {describe_record(ctrl.m_in[0], 40)}")
     return out
 
 

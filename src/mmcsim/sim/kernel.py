@@ -13,7 +13,8 @@ converter control:
 4. **record** (every ``rec_dt``, and once more at the stop): the plant's state at the start of
    the step and the held controller output are written into one row of the record array
    (:data:`mmcsim.sim.signals.RECORD_ROW`); ``v_max``/``v_min`` hold the extremes of every
-   controller sample since the previous row;
+   controller sample since the previous row; a run that asks for it also records every
+   submodule's insertion and voltage (:func:`mmcsim.plant.model.plant_record`);
 5. **integrate**: the network advances one step with the insertion held and the charge of the
    step goes to the capacitors (:func:`mmcsim.plant.model.plant_step`, ``docs/theory.md``,
    "Integration"); a state outside the numerical bounds stops the run.
@@ -38,6 +39,7 @@ from mmcsim.plant.model import (
     plant_insert,
     plant_measure,
     plant_neutral,
+    plant_record,
     plant_step,
 )
 from mmcsim.plant.signals import MEASUREMENTS
@@ -47,8 +49,10 @@ from mmcsim.records import Record, Var
 COMPLETED = 0
 TRIPPED = 2
 BOUND_VIOLATED = 3
+METHOD_FAILED = 4
 STATUS = {COMPLETED: "completed", TRIPPED: "tripped",
-          BOUND_VIOLATED: "numerical or physical bound violated"}
+          BOUND_VIOLATED: "numerical or physical bound violated",
+          METHOD_FAILED: "reference method returned a non-finite output"}
 
 LOOP_CONFIG = Record("loop configuration", [
     Var("n_steps", "", "plant steps of the whole run", dtype="i8"),
@@ -66,7 +70,8 @@ LOOP_CONFIG = Record("loop configuration", [
 LOOP_STATE = Record("loop state", [
     Var("step", "", "next plant step to run", dtype="i8"),
     Var("ir", "", "next record row to write", dtype="i8"),
-    Var("code", "", "status: 0 completed/running, 2 tripped, 3 bound violated", dtype="i8"),
+    Var("code", "", "status: 0 completed/running, 2 tripped, 3 bound violated, 4 reference "
+        "method failed", dtype="i8"),
     Var("cause", "", "trip cause code of the controller", dtype="i8"),
     Var("started", "", "1 once the controller has run (the ZOH holds a value)", dtype="i8"),
     Var("t_stop", "s", "time at which the run stopped"),
@@ -115,7 +120,9 @@ def _sample_and_control(ls, plant, ctrl, t, ug, delay):
     else:
         ls.held = ls.pending
         ls.pending = ls.out
-    if ls.out.trip > 0.5:
+    if ls.out.error > 0.5:
+        ls.code = METHOD_FAILED
+    elif ls.out.trip > 0.5:
         ls.code = TRIPPED
         ls.cause = int(ls.out.cause)
 
@@ -146,6 +153,7 @@ def _record(row, ls, plant, t, ug, measured):
     row.v_n = v_n
     row.i_dc = meas.i_dc
     row.ctrl = ls.held.sig
+    plant_record(plant, ls.ir)
 
 
 @njit(cache=True, _nrt=False)

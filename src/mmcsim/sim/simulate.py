@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 from mmcsim._text import shown
 from mmcsim.control.controller import ControlConfig
 from mmcsim.control.interface import paper_controller
 from mmcsim.faults.schedule import GridSchedule
+from mmcsim.methods import ReferenceMethod, resolve_method
 from mmcsim.plant.model import build_plant
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
@@ -28,6 +29,7 @@ def simulate(
     config: Mapping[str, Any] | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> Result:
     """Run one closed-loop simulation from the steady state of the operating point.
 
@@ -53,6 +55,10 @@ def simulate(
         result records it in its status).
     progress : callable, optional
         ``progress(t_done, t_end)``, called about 50 times during the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage (variables ``inserted``
+        and ``v_sm``, dimensions time, arm, submodule; per-submodule model only,
+        :func:`mmcsim.sim.engine.run_engine`).
 
     Returns
     -------
@@ -73,7 +79,8 @@ def simulate(
     ctrl = paper_controller(params, op, control, ss, grid.frt_table(), sim.delay_samples)
     plant = build_plant(params, sim.model, sim.sorting, ss=ss)
     out = run_engine(params, sim, grid.voltage_table(), ctrl, op=op, plant=plant,
-                     raise_on_bound=raise_on_bound, progress=progress)
+                     raise_on_bound=raise_on_bound, progress=progress,
+                     record_submodules=record_submodules)
     resolved = {
         "params": params.to_dict(),
         "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},
@@ -83,3 +90,39 @@ def simulate(
         **(config or {}),
     }
     return Result(to_dataset(out, params.N, resolved, attrs))
+
+
+def check_method(method, params: MMCParams | None = None, op: OperatingPoint | None = None,
+                 control: ControlConfig | None = None) -> ReferenceMethod:
+    """Resolve, compile and probe a reference method before any run.
+
+    The controller of the operating point's steady state is built with the method, which
+    compiles the method (or loads it from the cache) and calls it twice at that point
+    (:func:`mmcsim.control.interface.probe_method`).
+
+    Parameters
+    ----------
+    method : int, str, ReferenceMethod or callable
+        The method (:mod:`mmcsim.methods`).
+    params : MMCParams, optional
+        Plant parameters (default: Table II).
+    op : OperatingPoint, optional
+        Set-points (default: the rated point).
+    control : ControlConfig, optional
+        Controller settings (default: the defaults); its method is replaced by ``method``.
+
+    Returns
+    -------
+    ReferenceMethod
+
+    Raises
+    ------
+    ValueError
+        The spec names no method, or the method cannot be used
+        (:class:`mmcsim.methods.MethodError`).
+    """
+    params = params or MMCParams()
+    op = op or OperatingPoint()
+    control = replace(control or ControlConfig(), method=method)
+    paper_controller(params, op, control, steady_state(params, op))
+    return resolve_method(control.method)
