@@ -116,8 +116,9 @@ METHOD_OUTPUT = Record("reference method output", [
     Var("delivered", "1", "fraction of the requested vertical power delivered"),
 ], doc="what a reference method returns at every update (held between updates)")
 
-#: numba types of the two records.
+#: numba type of :data:`METHOD_INPUT`.
 INPUT_TYPE = numba.from_dtype(METHOD_INPUT.dtype)
+#: numba type of :data:`METHOD_OUTPUT`.
 OUTPUT_TYPE = numba.from_dtype(METHOD_OUTPUT.dtype)
 #: The signature every method kernel is compiled for: ``(inp, par, state, out) -> None``.
 SIGNATURE = types.void(INPUT_TYPE, types.float64[::1], types.float64[::1], OUTPUT_TYPE)

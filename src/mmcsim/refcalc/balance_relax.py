@@ -101,7 +101,7 @@ def lin(v: np.ndarray) -> np.ndarray:
 
 
 def var_bounds(model: BalanceModel) -> np.ndarray:
-    r"""A-priori bounds |z_j| <= b_j that every true state satisfies (scaled units).
+    r"""A-priori bounds ``|z_j| <= b_j`` that every true state satisfies (scaled units).
 
     - :math:`|U_0| \le V_b`: the mean arm voltage :math:`V_b - R I_{dc} \mp U_0` of both arms
       is >= 0;
@@ -315,8 +315,8 @@ class Relaxation:
 
         ``y`` is projected onto the dual cone K* (free, non-negative, second-order cones, PSD
         cone: exactly in K* up to rounding); with r = A^T y, a feasible x would give
-        b . y >= r . x >= -|r| |x|, and |x| = ||Z||_F <= tr Z <= the a-priori trace bound.
-        So b . y + |r| bound < 0 proves that no state satisfies the relaxation.
+        ``b . y >= r . x >= -|r| |x|``, and ``|x| = ||Z||_F <= tr Z`` <= the a-priori trace
+        bound. So ``b . y + |r| bound < 0`` proves that no state satisfies the relaxation.
 
         Parameters
         ----------
@@ -332,7 +332,7 @@ class Relaxation:
         Returns
         -------
         dict
-            ``proven`` (bool), ``value`` (b . y + |r| bound, scaled), ``residual``.
+            ``proven`` (bool), ``value`` (``b . y + |r| bound``, scaled), ``residual``.
         """
         y = y.copy()
         o = n_eq
