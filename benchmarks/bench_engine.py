@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -58,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mmcsim._machine import machine_info
 from mmcsim.control.interface import Controller, openloop_controller
 from mmcsim.control.openloop import openloop_params
 from mmcsim.plant.params import MMCParams, OperatingPoint
@@ -82,28 +82,6 @@ def source_revision() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
 
-
-def machine_info() -> dict:
-    """Machine description: CPU model (lscpu), nproc, Python and library versions."""
-    model = platform.processor() or ""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                model = line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    import numba
-
-    return {
-        "cpu_model": model,
-        "nproc": os.cpu_count(),
-        "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "platform": platform.platform(),
-    }
 
 
 def grid_table(p: MMCParams) -> np.ndarray:

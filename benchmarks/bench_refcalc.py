@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -24,6 +22,7 @@ import numpy as np
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
+from mmcsim._machine import machine_info  # noqa: E402
 from mmcsim.refcalc.method5 import OUT5_SIZE, SCALE_PU, method5_loop  # noqa: E402
 from mmcsim.refcalc.vertical import OUT_SIZE, ac_additive_reference_loop  # noqa: E402
 
@@ -96,19 +95,6 @@ def bench_method5(pts: tuple, n: int, repeat: int) -> dict:
     return res
 
 
-def machine() -> dict:
-    def sh(cmd):
-        try:
-            return subprocess.run(cmd, shell=True, capture_output=True, text=True,
-                                  timeout=10).stdout.strip()
-        except Exception as exc:  # pragma: no cover
-            return f"unavailable ({exc})"
-
-    return {"nproc": sh("nproc"), "lscpu_head": sh("lscpu | head"),
-            "python": platform.python_version(), "numpy": np.__version__,
-            "numba": __import__("numba").__version__}
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1_000_000)
@@ -146,7 +132,7 @@ def main() -> None:
               f"limited {results[str(m)]['fraction_limited']:.3%}")
     print(f"first call (compile or cache load): {compile_s:.2f} s")
     data = {"n_points": args.n, "repeat": args.repeat, "compile_or_cache_load_s": compile_s,
-            "threads": 1, "methods": results, "machine": machine()}
+            "threads": 1, "methods": results, "machine": machine_info()}
     path = Path(__file__).with_name("bench_refcalc.json")
     path.write_text(json.dumps(data, indent=2))
     print(f"wrote {path}")

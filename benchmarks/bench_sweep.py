@@ -36,6 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from mmcsim._machine import cpu_model  # noqa: E402
 from mmcsim.sweep import load_results, run_sweep  # noqa: E402
 from mmcsim.sweep.maps import make_maps  # noqa: E402
 from mmcsim.sweep.study import preset_study  # noqa: E402
@@ -48,16 +49,6 @@ def git_state() -> dict:
             "dirty_simulator_files": sorted(
                 line[3:] for line in git("status", "--porcelain", "src/mmcsim").splitlines()
                 if not line[3:].startswith("src/mmcsim/sweep"))}
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path) -> dict:

@@ -48,14 +48,9 @@ def fp_platform() -> str:
     import numba
     import numpy
 
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        cpu = platform.processor()
+    from mmcsim._machine import cpu_model
+
+    cpu = cpu_model()
     libc = "-".join(platform.libc_ver())
     return (f"{cpu} ({llvm.get_host_cpu_name()}), {platform.machine()}, {libc}, "
             f"numpy {numpy.__version__}, numba {numba.__version__}")

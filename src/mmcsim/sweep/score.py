@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from mmcsim import __version__
+from mmcsim._machine import machine_line
 from mmcsim.io._atomic import write_text_atomic
 from mmcsim.methods import method_key, method_label, method_spec, resolve_method
 
@@ -98,6 +99,7 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
         check_method(s)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    resumed = (out / "map" / "results.csv").exists()
     scored = [method_spec(m) for m in methods]
     # 1. the paper's cases
     rows = reproduce(out / "cases", model=model, timing="short", scenarios=scenarios,
@@ -142,6 +144,7 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
     }
     write_text_atomic(out / "score.json", json.dumps(result, indent=1, sort_keys=True) + "\n")
     timing = {"cost_ns_per_update": cost, "wall_s": time.perf_counter() - t0,
+              "resumed": resumed, "machine": machine_line(),
               "note": "machine-dependent; not part of score.json"}
     write_text_atomic(out / "cost.json", json.dumps(timing, indent=1) + "\n")
     figs = [str(p) for p in map_figs if str(p).endswith((".png", ".pdf", ".svg"))]
@@ -363,7 +366,9 @@ def report_markdown(result: dict, timing: dict, figs: list[str], out: Path) -> s
               "```bash", "mmcsim score " + " ".join(result["scored"]) + " --against "
               + ",".join(result["against"]) + f" --resolution "
               f"{result['configuration']['map']['resolution']}", "```", "",
-              f"Wall time {timing['wall_s']:.0f} s on this machine.", ""]
+              f"Wall time {timing['wall_s']:.0f} s on {timing.get('machine', 'this machine')}"
+              + (" (resumed: the runs already on disk were not repeated)."
+                 if timing.get("resumed") else "."), ""]
     return "\n".join(lines)
 
 
