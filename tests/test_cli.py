@@ -256,7 +256,7 @@ def test_export_out_folder_for_several_results(run_dir, tmp_path, capsys):
     assert not (tmp_path / "s.csv").exists()
 
 
-SUBCOMMANDS = ["run", "list", "plot", "export", "compare", "reproduce", "sweep", "map"]
+SUBCOMMANDS = ["run", "list", "plot", "export", "compare", "reproduce", "sweep", "map", "score"]
 
 
 @pytest.mark.parametrize("sub", SUBCOMMANDS)
