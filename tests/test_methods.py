@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -209,16 +210,84 @@ def _cli(args, cwd, env):
                           capture_output=True, text=True, timeout=1800)
 
 
-def test_external_package_on_the_command_line(tmp_path):
-    """A method in a folder outside the source tree, not installed: run it, then change its
-    source and run again: it recompiles (a cache miss) and the result changes."""
+def _ext_env(tmp_path):
+    """The subprocess imports the package from ``tmp_path/site`` and the same mmcsim as this
+    test run (so its numba cache, not a cold one of the source tree)."""
+    here = str(Path(mmcsim.__file__).resolve().parents[1])
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"), here]),
+            "MPLBACKEND": "Agg"}
+
+
+def _write_extpkg(tmp_path) -> None:
     pkg = tmp_path / "site" / "extpkg"
     pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     (pkg / "mod.py").write_text(EXTPKG)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"),
-                                                         str(ROOT / "src")]),
-           "MPLBACKEND": "Agg"}
+
+
+STUDY = """
+[study]
+name = "ext"
+[base]
+sim = { model = "averaged", t_end = 0.4, rec_dt = 1e-3 }
+fault = { kind = "sequence", u_pos = [0.5, 0.0], u_neg = [0.0, 0.0], t_start = 0.1, t_clear = 0.3 }
+[axes]
+"control.method" = [4, "extpkg.mod:clip4"]
+neg_ratio = [0.0, 0.5]
+neg_angle_deg = [0.0, 120.0]
+"""
+
+
+def test_external_package_on_a_sweep_and_its_map(tmp_path):
+    """An outside method as an axis value of a sweep (two workers import it) and on the
+    sequence map drawn from that folder."""
+    _write_extpkg(tmp_path)
+    env = _ext_env(tmp_path)
+    (tmp_path / "study.toml").write_text(STUDY)
+    r = _cli(["sweep", "study.toml", "--out", "sw", "--jobs", "2", "-q"], tmp_path, env)
+    assert r.returncode == 0, r.stderr
+    r = _cli(["map", "sw", "--bound", "no"], tmp_path, env)
+    assert r.returncode == 0, r.stderr
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "sw" / "results.csv")
+    mine = table[table["control.method"] == "extpkg.mod:clip4"]
+    assert len(mine) == 4 and set(mine["outcome"]) <= {"survives", "drifts", "trips"}
+    assert "extpkg.mod:clip4" in (tmp_path / "sw" / "map_summary.csv").read_text()
+    assert sorted(p.name for p in (tmp_path / "sw").glob("*.png"))
+
+
+@pytest.mark.slow
+def test_external_package_on_a_scorecard(tmp_path):
+    """``mmcsim score`` of an outside method (coarse map of 108 points, one case; about 5 min
+    on 2 cores): the command and its files, then the same score.json to the bit again."""
+    _write_extpkg(tmp_path)
+    env = _ext_env(tmp_path)
+    args = ["extpkg.mod:clip4", "--against", "4", "--resolution", "coarse", "--scenarios",
+            "ac_C", "--jobs", "2", "-q"]
+    r = _cli(["score", *args, "--out", "s"], tmp_path, env)
+    assert r.returncode == 0, r.stderr
+    score = json.loads((tmp_path / "s" / "score.json").read_text())
+    assert score["scored"] == ["extpkg.mod:clip4"] and score["against"] == ["4"]
+    n = score["map"]["points"]
+    got = score["map"]["methods"]["extpkg.mod:clip4"]
+    assert n == 108 and sum(got[o] for o in ("survives", "drifts", "trips", "blow-up",
+                                             "error")) == n
+    assert set(score["cases"]) == {"ac_C"}
+    assert "extpkg.mod:clip4" in (tmp_path / "s" / "report.md").read_text().splitlines()[0]
+    assert (tmp_path / "s" / "cases.png").stat().st_size > 0
+    r = _cli(["score", *args, "--out", "t", "--no-figures"], tmp_path, env)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "t" / "score.json").read_bytes() == (tmp_path / "s" /
+                                                           "score.json").read_bytes()
+
+
+def test_external_package_on_the_command_line(tmp_path):
+    """A method in a folder outside the source tree, not installed: run it, then change its
+    source and run again: it recompiles (a cache miss) and the result changes."""
+    _write_extpkg(tmp_path)
+    pkg = tmp_path / "site" / "extpkg"
+    env = _ext_env(tmp_path)
     common = ["--set", "sim.t_end=0.2", "--set", "fault.t_start=0.1", "--set",
               "fault.t_clear=0.15", "--no-figure", "-q"]
     r = _cli(["run", "ac_C", "--method", "extpkg.mod:off", "--out", "a", *common], tmp_path,
