@@ -178,48 +178,16 @@ def under_valgrind(argv: list[str], script: str | None = None,
 # ------------------------------------------------------------------------------------------
 # the measured programs (run inside valgrind)
 # ------------------------------------------------------------------------------------------
-def _setup(model: str, n: int, t_end: float, controller: str, method: str = "4", **sim):
-    import numpy as np
-
-    from mmcsim.control.interface import openloop_controller
-    from mmcsim.control.openloop import openloop_params
-    from mmcsim.plant.params import MMCParams, OperatingPoint
-    from mmcsim.plant.steady import steady_state
-    from mmcsim.sim.engine import SimConfig
-
-    sys.path.insert(0, str(HERE))
-    from bench_engine import grid_table, paper_controller
-
-    p = MMCParams(N=n)
-    cfg = SimConfig(model=model, t_end=t_end, **sim)
-    if controller == "paper":
-        ctrl = paper_controller(p, cfg, method=int(method) if method.isdigit() else method)
-    else:
-        ss = steady_state(p, OperatingPoint())
-        ctrl = openloop_controller(openloop_params(p.omega, ss.A, ss.U_diff))
-    return p, cfg, grid_table(p), ctrl, np
-
-
-def _loop_state(p, cfg, sched, ctrl):
-    """The plant and the records ``run_engine`` builds (the same calls), to step run_loop."""
-    from mmcsim.plant.model import build_plant
-    from mmcsim.plant.params import OperatingPoint
-    from mmcsim.plant.steady import steady_state
-    from mmcsim.sim.engine import loop_records
-
-    plant = build_plant(p, cfg.model, cfg.sorting, ss=steady_state(p, OperatingPoint()))
-    lc, ls, rec = loop_records(p, cfg)
-    return plant, lc[0], rec, ls[0], int(lc[0]["n_steps"])
-
-
 def prog_loop(args) -> None:
+    from icount_setup import loop_setup, loop_state
+
     from mmcsim.sim.kernel import run_loop
 
     cnt = Counter(Path(os.environ["ICOUNT_LIB"]))
     for n in args.n:
-        p, cfg, sched, ctrl, _ = _setup(args.model, n, args.warm + args.t_end, args.controller,
+        p, cfg, sched, ctrl, _ = loop_setup(args.model, n, args.warm + args.t_end, args.controller,
                                         method=args.method)
-        plant, lc, rec, ls, n_steps = _loop_state(p, cfg, sched, ctrl)
+        plant, lc, rec, ls, n_steps = loop_state(p, cfg, sched, ctrl)
         warm = int(round(args.warm / cfg.dt))
         run_loop(lc, plant, ctrl, sched, rec, ls, warm)
         cnt.measure(f"loop {args.model} N={n} method={args.method} steps={n_steps - warm}",

@@ -390,15 +390,15 @@ class _Warm:
 
 def run_blocks(args, cnt) -> None:
     """Count the blocks (inside valgrind; natively the counts are no-ops)."""
-    from icount import _loop_state, _setup
+    from icount_setup import loop_setup, loop_state
 
     from mmcsim.sim.kernel import run_loop
 
     K = args.calls
     raw = cnt
     cnt = _Warm(cnt)
-    p, cfg, sched, ctrl, _ = _setup("averaged", 433, args.t_end + 0.1, "paper")
-    plant, lc, rec, ls, n_steps = _loop_state(p, cfg, sched, ctrl)
+    p, cfg, sched, ctrl, _ = loop_setup("averaged", 433, args.t_end + 0.1, "paper")
+    plant, lc, rec, ls, n_steps = loop_state(p, cfg, sched, ctrl)
     warm = int(round(args.t_end / cfg.dt))
     run_loop(lc, plant, ctrl, sched, rec, ls, warm)
     _measure_loop(raw, f"loop averaged (whole) steps={n_steps - warm}", lc, plant, ctrl, sched,
@@ -474,14 +474,14 @@ def run_blocks(args, cnt) -> None:
 
 
 def _submodule_blocks(args, raw) -> None:
-    from icount import _loop_state, _setup
+    from icount_setup import loop_setup, loop_state
 
     from mmcsim.sim.kernel import run_loop
 
     K = max(1, args.calls // 10)
     for n in args.submodule:
-        p, cfg, sched, ctrl, _ = _setup("submodule", n, args.t_end + 0.02, "paper")
-        plant, lc, rec, ls, n_steps = _loop_state(p, cfg, sched, ctrl)
+        p, cfg, sched, ctrl, _ = loop_setup("submodule", n, args.t_end + 0.02, "paper")
+        plant, lc, rec, ls, n_steps = loop_state(p, cfg, sched, ctrl)
         warm = int(round(args.t_end / cfg.dt))
         # stop just before a balancing step (its measurement and balance not yet done)
         run_loop(lc, plant, ctrl, sched, rec, ls, warm)

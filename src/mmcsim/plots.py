@@ -18,15 +18,22 @@ import contextlib
 import math
 import textwrap
 from collections.abc import Iterator, Mapping, Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import xarray as xr
 
 from mmcsim.io.dataset import as_dataset, config_of, fault_window, method_title, params_of
 
-if TYPE_CHECKING:  # pragma: no cover
-    from mmcsim.results import Result
+
+class ResultLike(Protocol):
+    """A :class:`mmcsim.results.Result`, as the plots see it.
+
+    Duck-typed, so that this module imports nothing above it: the plots read only its dataset.
+    """
+
+    def to_xarray(self) -> xr.Dataset:
+        """The run's dataset."""
 
 #: House style (matplotlib rcParams), applied by :func:`house_style`.
 STYLE: dict[str, Any] = {
@@ -109,7 +116,7 @@ def _style_axes(ax) -> None:
     ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
 
 
-def shade_fault(ax, ds: xr.Dataset | Result, label: str = "fault", mark_trip: bool = True):
+def shade_fault(ax, ds: xr.Dataset | ResultLike, label: str = "fault", mark_trip: bool = True):
     """Shade the fault window of a result on ``ax``; mark a trip with a vertical line.
 
     Parameters
@@ -276,7 +283,7 @@ def _arm_lines(ax, ds, name, scale, tlim) -> dict:
     return lines
 
 
-def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+def plot_grid_voltage(ds: xr.Dataset | ResultLike, ax=None, tlim="auto") -> PlotHandles:
     """Grid phase voltages u_g in pu of the peak rated phase voltage.
 
     Parameters
@@ -304,7 +311,7 @@ def plot_grid_voltage(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHand
                    f"$u_g$ [pu of {base / 1e3:.0f} kV]", tlim)
 
 
-def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+def plot_grid_current(ds: xr.Dataset | ResultLike, ax=None, tlim="auto") -> PlotHandles:
     """Grid currents i_s in pu of the rated peak current.
 
     Parameters
@@ -330,7 +337,7 @@ def plot_grid_current(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHand
                    f"$i_s$ [pu of {base / 1e3:.2f} kA]", tlim)
 
 
-def plot_arm_currents(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHandles:
+def plot_arm_currents(ds: xr.Dataset | ResultLike, ax=None, tlim="auto") -> PlotHandles:
     """Arm currents (upper solid, lower dashed) in pu of the rated peak grid current.
 
     Parameters
@@ -357,7 +364,7 @@ def plot_arm_currents(ds: xr.Dataset | Result, ax=None, tlim="auto") -> PlotHand
                    f"$i_{{arm}}$ [pu of {base / 1e3:.2f} kA]", tlim, ncol=2)
 
 
-def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim="auto",
+def plot_arm_voltages(ds: xr.Dataset | ResultLike, ax=None, tlim="auto",
                       which: str = "u_arm") -> PlotHandles:
     """Plot inserted arm voltages (``which="u_arm"``) or capacitor sums (``"v_sum"``), pu U_dc.
 
@@ -391,7 +398,7 @@ def plot_arm_voltages(ds: xr.Dataset | Result, ax=None, tlim="auto",
                    ncol=2)
 
 
-def plot_energies(ds: xr.Dataset | Result, ax=None, kind: str = "vertical",
+def plot_energies(ds: xr.Dataset | ResultLike, ax=None, kind: str = "vertical",
                   filtered: bool = True, tlim="run") -> PlotHandles:
     """Energy imbalances in pu of the nominal arm energy.
 
@@ -433,7 +440,7 @@ def plot_energies(ds: xr.Dataset | Result, ax=None, kind: str = "vertical",
                    f"energy [pu of $E_{{arm,n}}$ = {En / 1e6:.2f} MJ]", tlim)
 
 
-def plot_udiff0(ds: xr.Dataset | Result, ax=None, tlim="run") -> PlotHandles:
+def plot_udiff0(ds: xr.Dataset | ResultLike, ax=None, tlim="run") -> PlotHandles:
     """U_diff^0DC applied by the controller and its saturation bound, in kV.
 
     Parameters
@@ -483,7 +490,7 @@ def _cycle_min(t: np.ndarray, y: np.ndarray, period: float) -> np.ndarray:
     return np.where(np.isfinite(out), out, np.nan)
 
 
-def plot_sm_spread(ds: xr.Dataset | Result, ax=None, tlim="run",
+def plot_sm_spread(ds: xr.Dataset | ResultLike, ax=None, tlim="run",
                    per_arm: bool = False) -> PlotHandles:
     """Submodule voltages in pu of U_dc/N, with the trip levels.
 
@@ -558,7 +565,7 @@ def _run_label(ds: xr.Dataset) -> tuple:
 
 
 def plot_method_comparison(
-    results: Mapping[str, xr.Dataset | Result] | Sequence[xr.Dataset | Result],
+    results: Mapping[str, xr.Dataset | ResultLike] | Sequence[xr.Dataset | ResultLike],
     ax=None,
     quantity: str = "vertical",
     tlim="run",
@@ -676,7 +683,7 @@ def _zoom(ds: xr.Dataset, before: float = 0.04, after: float = 0.1):
     return (max(t0, win[0] - before), min(t1, win[0] + after))
 
 
-def summary_figure(ds: xr.Dataset | Result, title: str | None = None):
+def summary_figure(ds: xr.Dataset | ResultLike, title: str | None = None):
     """Draw the seven-panel overview of a run.
 
     Grid voltage and current and (full width) the arm currents around the fault inception or
@@ -716,7 +723,7 @@ def summary_figure(ds: xr.Dataset | Result, title: str | None = None):
     return fig
 
 
-def energies_figure(ds: xr.Dataset | Result, title: str | None = None):
+def energies_figure(ds: xr.Dataset | ResultLike, title: str | None = None):
     """Two panels: vertical and horizontal energy imbalances (filtered).
 
     Parameters
@@ -850,7 +857,7 @@ RESULT_PLOT_KINDS = ("summary", "energies", "vertical", "horizontal", "udiff0", 
                      "grid_current", "arm_currents", "arm_voltages", "spread")
 
 
-def plot_result(res: xr.Dataset | Result, kind: str = "summary", ax=None, **kw: Any):
+def plot_result(res: xr.Dataset | ResultLike, kind: str = "summary", ax=None, **kw: Any):
     """Draw one of the standard figures of a run (the body of ``Result.plot``).
 
     Parameters

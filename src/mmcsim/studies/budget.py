@@ -27,7 +27,7 @@ their memory stays small whatever the size; only their file size and time are li
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 from mmcsim.io.budget import (
     _GB,
@@ -41,8 +41,16 @@ from mmcsim.io.budget import (
 )
 from mmcsim.sim.signals import RECORD_ROW
 
-if TYPE_CHECKING:  # pragma: no cover
-    from mmcsim.studies.scenario import Scenario
+
+class ScenarioLike(Protocol):
+    """A :class:`mmcsim.studies.scenario.Scenario`, as the estimates see it.
+
+    Duck-typed, so that the scenario module, which checks its runs here, is not imported back.
+    """
+
+    name: str
+    sim: Any
+    params: Any
 
 #: Measured cost of the engine (``docs/benchmarks.md``, the newest section: the reference
 #: machine, closed loop, 7 s at the paper's ratings): real-time factor (simulated seconds per
@@ -127,7 +135,7 @@ def estimate_run(t_end: float, dt: float, rec_dt: float, model: str, N: int,
                         " or lower params.N" if model == "submodule" else ""))
 
 
-def estimate_scenario(sc: Scenario) -> Estimate:
+def estimate_scenario(sc: ScenarioLike) -> Estimate:
     """:func:`estimate_run` of a :class:`~mmcsim.studies.scenario.Scenario`.
 
     Parameters
@@ -174,7 +182,7 @@ __all__ = ["COST", "EXPORT_S_PER_VALUE", "LIMITS", "BudgetError", "Estimate", "c
            "estimate_sweep", "export_samples", "n_columns", "run_seconds"]
 
 
-def check_scenario(sc: Scenario, allow_large: bool = False,
+def check_scenario(sc: ScenarioLike, allow_large: bool = False,
                    limits: Mapping[str, float] | None = None,
                    lift: str = "pass allow_large=True") -> Estimate:
     """Estimate one run of a scenario and :func:`check` it (for ``Scenario.run`` and the CLI).
