@@ -22,18 +22,16 @@ import regression_cases  # noqa: E402
 
 @pytest.mark.parametrize("case", sorted(regression_cases.CASES))
 def test_regression_against_stored_run(case):
-    """A short run against its stored netCDF reference: AC-grid singular sag C, Methods 0-4;
-    internal singular sag C (grid current on the FRT set-point), Method 4; AC-grid sag C,
-    Method 4, on the per-submodule model. Fault 0.1-0.35 s, 0.45 s, recorded every 1 ms.
+    """A short run against its stored netCDF reference (``tests/regression_cases.py``: the
+    paper's sags with the fixed limiter, Methods 0-4; the default configuration with Methods 4
+    and 5 on both arm models). Fault 0.1-0.35 s, 0.45 s, recorded every 1 ms.
 
-    Required: the same status, trip cause and stop time (the same controller sample), the
-    same time axis, every stored signal finite (a NaN in new output fails) and within 1e-6 of
-    its peak magnitude. Measured on the machine kind that wrote them: identical (difference
-    0), the references being regenerated with each intended rounding-level change (history
-    below). The engine is deterministic (same inputs, same numbers); the 1e-6 only absorbs
-    last-bit differences between machines, which a closed loop amplifies over the run
-    (measured: references written on an Intel Xeon host, run on an AMD EPYC Zen 1 host, 7.0e-12
-    of the peak at most).
+    Required on every machine: the same status, trip cause and stop time (the same controller
+    sample), the same time axis, every stored signal finite (a NaN in new output fails) and
+    within ``regression_cases.REL_TOL`` (5.0e-10) of its peak magnitude, the rounding
+    allowance of another order of the same floating-point operations, derived there. On the
+    machines that wrote or verified the reference, :func:`test_regression_bit_for_bit` asks
+    for identity.
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
     new = regression_cases.run(case)
@@ -48,45 +46,31 @@ def test_regression_against_stored_run(case):
         assert np.all(np.isfinite(b)), v  # the reference itself
         assert np.all(np.isfinite(a)), v
         scale = max(float(np.max(np.abs(b))), 1e-9)
-        assert float(np.max(np.abs(a - b))) <= 1e-6 * scale, v
+        assert float(np.max(np.abs(a - b))) <= regression_cases.REL_TOL * scale, v
 
 
-@pytest.mark.parametrize("case", [c for c in sorted(regression_cases.CASES)
-                                  if regression_cases.CASES[c][4].get("limiter") == "fixed"])
-def test_fixed_limiter_bit_for_bit(case):
-    """``control.limiter = "fixed"`` keeps the limiter of before issue 14, bit for bit.
+def test_regression_tolerance_is_the_rounding_allowance():
+    assert regression_cases.REL_TOL == pytest.approx(
+        100 * 2.0 ** -52 * regression_cases.T_END / regression_cases.DT, rel=1e-12)
+    assert 4e-10 < regression_cases.REL_TOL < 6e-10
 
-    When the limiter was merged these references had been written by the code before it
-    existed, and this test passed on them unchanged. They were regenerated three times since
-    (the limiter was not involved): when the U_diff^0DC PI became the project's one PI; when
-    the reference kernel's 3x3 solve became the adjugate and its 3x4 solve an LQ factorisation
-    (issue 12; largest change of a stored signal 1.5e-11 of its peak, the same stop times);
-    and when the one PI was corrected to keep its integrator within limits that move at run
-    time (the U_diff^0DC bound). That correction brought back the stop times of the
-    references written before the one PI (ac_C Method 1 at 0.159 s) and their U0dc to 0.5 %
-    (1.8 % internal_D; the remaining difference is the old PI's integrate-then-output order).
-    The per-submodule reference ``ac_C_m4_submodule`` was regenerated once more when the
-    per-submodule arm became an accumulator (issue 12; it rounds differently: largest change of a
-    stored signal 6.5e-12 of its peak, the same stop time). All references were regenerated
-    when the loop's e^{j omega t} became cos/sin at each controller sample and a rotation in
-    between (issue 12; largest change of a stored signal 1.6e-11 of its peak, ac_C Method 0;
-    every status, cause and stop time the same).
-    Every stored signal and the stop time must be identical, not merely close, on the kind of
-    machine that wrote the references (``regression_cases.fp_platform``: the compiled loop
-    rounds differently on another CPU). Elsewhere this test is skipped and
-    ``test_regression_against_stored_run`` checks the same runs to 1e-6 of each peak. The
-    references were regenerated on an AMD EPYC (Zen 1) host when the CI machine changed to
-    one, together with the reference kernel's rounding-level changes of issue 12 (largest
-    change of a stored signal 6.9e-12 of its peak against the Intel references; the code
-    change alone, both versions run on the AMD host, 4.7e-12; every status, cause and stop
-    time the same).
+
+@pytest.mark.parametrize("case", sorted(regression_cases.CASES))
+def test_regression_bit_for_bit(case):
+    """Every stored signal, status and stop time identical to the reference, on the kinds of
+    machine known to reproduce it (``fp_platform`` of the writer, ``fp_platforms_identical``
+    of those verified since: the compiled loop may round differently on another CPU, where
+    this test is skipped and :func:`test_regression_against_stored_run` applies).
+
+    The fixed-limiter cases keep the per-phase limits without the headroom limiter to the bit
+    (``control.limiter = "fixed"``); the default-configuration cases guard Method 5 and the
+    headroom limiter run by run.
     """
     ref = xr.load_dataset(regression_cases.DATA / f"regression_{case}.nc", engine="h5netcdf")
-    here = regression_cases.fp_platform()
-    writer = ref.attrs.get("fp_platform", "not recorded")
-    if writer != here:
-        pytest.skip(f"references written on {writer!r}, this machine is {here!r}: exact "
-                    "comparison only there (test_regression_against_stored_run runs here)")
+    if not regression_cases.exact_here(ref):
+        pytest.skip(f"reference written on {ref.attrs.get('fp_platform')!r}, this machine is "
+                    f"{regression_cases.fp_platform()!r}: exact comparison only where known "
+                    "to match (python tests/regression_cases.py --verify adds a machine)")
     new = regression_cases.run(case)
     keys = ("status", "tripped", "stop_time_s", "trip_cause")
     assert {k: new.attrs[k] for k in keys} == {k: ref.attrs[k] for k in keys}
