@@ -247,21 +247,6 @@ def fault_window(ds: xr.Dataset) -> tuple[float, float] | None:
     return (t0, t1) if t0 >= 0 and t1 > t0 else None
 
 
-def set_config(ds: xr.Dataset, config: Mapping[str, Any]) -> None:
-    """Replace the resolved configuration of a result (in place).
-
-    Parameters
-    ----------
-    ds : xarray.Dataset
-        A result dataset.
-    config : mapping
-        The configuration.
-    """
-    for key in _LEGACY_CONFIG_ATTRS:
-        ds.attrs.pop(key, None)
-    ds.attrs[CONFIG_ATTR] = json.dumps(dict(config), default=str)
-
-
 def method_title(spec) -> str:
     """How a stored method spec reads in a title or legend: ``Method 4``, or the import path.
 

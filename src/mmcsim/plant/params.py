@@ -17,7 +17,7 @@ Per-unit system (``docs/theory.md``, "Per-unit system"):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -354,17 +354,3 @@ class OperatingPoint:
                "a complex pu voltage with 0.05 <= |U_g| <= 1.5")
 
 
-@dataclass(frozen=True)
-class DefaultCase:
-    """Convenience bundle of the paper's default parameters and operating point.
-
-    Parameters
-    ----------
-    params : MMCParams
-        Circuit parameters (default: the paper's Table II).
-    op : OperatingPoint
-        Operating point (default: the rated point).
-    """
-
-    params: MMCParams = field(default_factory=MMCParams)
-    op: OperatingPoint = field(default_factory=OperatingPoint)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -324,18 +324,3 @@ def loop_records(params: MMCParams, cfg: SimConfig) -> tuple:
     return lc, ls, rec
 
 
-def with_overrides(cfg: SimConfig, **kw) -> SimConfig:
-    """Return a copy of ``cfg`` with fields replaced (validated).
-
-    Parameters
-    ----------
-    cfg : SimConfig
-        The configuration to copy.
-    **kw
-        New values by field name.
-
-    Returns
-    -------
-    SimConfig
-    """
-    return replace(cfg, **kw)

@@ -57,21 +57,6 @@ def _catalogue() -> dict[str, Var]:
 SIGNALS: dict[str, Var] = _catalogue()
 
 
-def signal_table_markdown() -> str:
-    """The user guide's table of signals (name, dims, unit, rate, description).
-
-    Returns
-    -------
-    str
-        A Markdown table.
-    """
-    rows = ["| signal | dims | unit | rate | description |", "|---|---|---|---|---|"]
-    for v in SIGNALS.values():
-        dims = ", ".join(("time",) + tuple(v.dims or ()))
-        rows.append(f"| `{v.name}` | {dims} | {v.unit or '–'} | {v.rate} | {v.description} |")
-    return "\n".join(rows)
-
-
 def recorded_signals() -> tuple[str, ...]:
     """Every signal a closed-loop run records (plant, controller and derived), sorted.
 

@@ -36,11 +36,6 @@ _DESCR = {
 PAPER_SCENARIOS = tuple(_DESCR)
 
 
-def scenario_names() -> tuple[str, ...]:
-    """All built-in scenario names."""
-    return PAPER_SCENARIOS
-
-
 def describe(name: str) -> str:
     """One-line description of a built-in scenario.
 

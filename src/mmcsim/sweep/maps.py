@@ -210,11 +210,6 @@ def _outline_polar(ax, grid, angles, ratios, **kw) -> None:
     ax.contour(TC, RC, gg, levels=[0.5], colors="black", **kw)
 
 
-def _base_value(base: dict, key: str) -> Any:
-    sec, _, name = key.partition(".")
-    return base[sec][name]
-
-
 def map_kind(axes: list[str]) -> str:
     """``"sequence"`` or ``"vphase"`` from the axis names of a sweep.
 
