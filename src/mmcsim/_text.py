@@ -136,3 +136,30 @@ def shown_names(names: Any, limit: int = 8) -> str:
     if len(shown_) == len(names):
         return f"[{', '.join(shown_)}]"
     return f"[{', '.join(shown_)}, ... ({len(names)} in all)]"
+
+
+def require(cond: bool, name: str, value: Any, allowed: str) -> None:
+    """Refuse a parameter unless ``cond``, in the one form of every such message.
+
+    ``parameter 'name' = <value> is not allowed: must be <allowed>`` (a :class:`ValueError`,
+    the value echoed by :func:`shown`).
+
+    Parameters
+    ----------
+    cond : bool
+        Whether the value is allowed.
+    name : str
+        The parameter's name, as the user gives it.
+    value : object
+        The value given.
+    allowed : str
+        What is allowed, completing "must be ...".
+
+    Raises
+    ------
+    ValueError
+        If ``cond`` is false.
+    """
+    if not cond:
+        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
+                         f"{allowed}")

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mmcsim._text import shown
+from mmcsim._text import require, shown
 
 #: Arm order used throughout: upper a, b, c, then lower a, b, c.
 ARMS = ("ua", "ub", "uc", "la", "lb", "lc")
@@ -35,12 +35,6 @@ TABLE_III = {
 }
 
 
-def _check(cond: bool, name: str, value, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
-                         f"{allowed}")
-
-
 def _real(value) -> bool:
     """A real number that is not a boolean (``True`` is an ``int`` in Python)."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
@@ -50,7 +44,7 @@ def _real(value) -> bool:
 def _finite_pos(name: str, value, allow_zero: bool = False) -> None:
     ok = _real(value) and math.isfinite(value)
     ok = ok and (value >= 0 if allow_zero else value > 0)
-    _check(ok, name, value, "a finite number " + (">= 0" if allow_zero else "> 0"))
+    require(ok, name, value, "a finite number " + (">= 0" if allow_zero else "> 0"))
 
 
 @dataclass(frozen=True)
@@ -114,39 +108,39 @@ class MMCParams:
             _finite_pos(name, getattr(self, name))
         for name in ("R_dc", "L_dc", "R_on", "C_tol"):
             _finite_pos(name, getattr(self, name), allow_zero=True)
-        _check(self.C_tol < 0.3, "C_tol", self.C_tol, "in [0, 0.3)")
-        _check(
+        require(self.C_tol < 0.3, "C_tol", self.C_tol, "in [0, 0.3)")
+        require(
             isinstance(self.N, (int, np.integer)) and not isinstance(self.N, bool)
             and 1 <= self.N < 2**63,
             "N", self.N, "an integer >= 1 (below 2**63, the engine's integers)",
         )
-        _check(
+        require(
             isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool)
             and 0 <= self.seed < 2**63,
             "seed", self.seed, "an integer in [0, 2**63)",
         )
         for name in ("z_s_pu", "z_arm_pu"):
             v = getattr(self, name)
-            _check(_real(v) or isinstance(v, complex), name, v,
+            require(_real(v) or isinstance(v, complex), name, v,
                    "complex with finite R >= 0 and X > 0 (pu)")
             z = complex(v)
-            _check(
+            require(
                 math.isfinite(z.real) and math.isfinite(z.imag) and z.real >= 0 and z.imag > 0,
                 name, getattr(self, name), "complex with finite R >= 0 and X > 0 (pu)",
             )
-        _check(isinstance(self.arm_z_dev, (tuple, list)), "arm_z_dev", self.arm_z_dev,
+        require(isinstance(self.arm_z_dev, (tuple, list)), "arm_z_dev", self.arm_z_dev,
                "6 finite numbers (upper a,b,c, lower a,b,c)")
         dev = tuple(self.arm_z_dev)
-        _check(
+        require(
             len(dev) == 6 and all(_real(d) and math.isfinite(d) for d in dev),
             "arm_z_dev", self.arm_z_dev, "6 finite numbers (upper a,b,c, lower a,b,c)",
         )
-        _check(all(-0.9 < d < 5.0 for d in dev), "arm_z_dev", self.arm_z_dev,
+        require(all(-0.9 < d < 5.0 for d in dev), "arm_z_dev", self.arm_z_dev,
                "deviations in (-0.9, 5)")
-        _check(self.neutral in ("isolated", "earthed"), "neutral", self.neutral,
+        require(self.neutral in ("isolated", "earthed"), "neutral", self.neutral,
                "'isolated' or 'earthed'")
         peak_phase = math.sqrt(2.0 / 3.0) * self.U_n
-        _check(self.U_dc > 1.2 * peak_phase, "U_dc", self.U_dc,
+        require(self.U_dc > 1.2 * peak_phase, "U_dc", self.U_dc,
                f"> 1.2 * peak phase voltage (> {1.2 * peak_phase:.0f} V) for a half-bridge MMC")
         self._check_circuit()
 
@@ -343,14 +337,14 @@ class OperatingPoint:
     def __post_init__(self) -> None:
         for name in ("P", "Q"):
             v = getattr(self, name)
-            _check(_real(v) and math.isfinite(v) and abs(v) <= 1.5,
+            require(_real(v) and math.isfinite(v) and abs(v) <= 1.5,
                    name, v, "a finite number in [-1.5, 1.5] pu")
-        _check(abs(self.P + 1j * self.Q) <= 1.5, "P, Q", (self.P, self.Q),
+        require(abs(self.P + 1j * self.Q) <= 1.5, "P, Q", (self.P, self.Q),
                "an apparent power |P + jQ| <= 1.5 pu")
-        _check(_real(self.U_g) or isinstance(self.U_g, (complex, np.complexfloating)), "U_g",
+        require(_real(self.U_g) or isinstance(self.U_g, (complex, np.complexfloating)), "U_g",
                self.U_g, "a complex pu voltage [re, im] with 0.05 <= |U_g| <= 1.5")
         u = complex(self.U_g)
-        _check(math.isfinite(abs(u)) and 0.05 <= abs(u) <= 1.5, "U_g", self.U_g,
+        require(math.isfinite(abs(u)) and 0.05 <= abs(u) <= 1.5, "U_g", self.U_g,
                "a complex pu voltage with 0.05 <= |U_g| <= 1.5")
 
 

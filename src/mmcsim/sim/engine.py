@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from mmcsim import __version__
-from mmcsim._text import shown
+from mmcsim._text import require
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
 from mmcsim.io.budget import Estimate, check
@@ -35,13 +35,6 @@ from mmcsim.sim.kernel import (
     run_loop,
 )
 from mmcsim.sim.signals import RECORD_ROW
-
-
-def _check(cond: bool, name: str, value, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
-                         f"{allowed}")
-
 
 #: Most plant steps of any interval of a run (``t_end``, ``T_s``, ``rec_dt``, the balancing
 #: period, each divided by ``dt``): the engine's time ``n * dt`` is exact in a float below
@@ -92,31 +85,31 @@ class SimConfig:
     v_abort_factor: float = 3.0
 
     def __post_init__(self) -> None:
-        _check(self.model in MODELS, "model", self.model, f"one of {MODELS}")
+        require(self.model in MODELS, "model", self.model, f"one of {MODELS}")
         for name in ("dt", "T_s", "t_end", "rec_dt"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
+            require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
                    "a finite number > 0 (s)")
-        _check(self.dt <= 200e-6, "dt", self.dt, "<= 200e-6 s")
+        require(self.dt <= 200e-6, "dt", self.dt, "<= 200e-6 s")
         for name in ("T_s", "t_end", "rec_dt", "balancing_period"):
             v = getattr(self, name)
             if v is None:
                 continue
-            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            require(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v > 0, name, v, "a finite number > 0 (s)")
-            _check(v / self.dt <= MAX_STEPS, name, v,
+            require(v / self.dt <= MAX_STEPS, name, v,
                    f"at most {MAX_STEPS:.3g} steps of dt = {self.dt} s (the engine's time "
                    "n * dt stays exact below 2**53 steps)")
         for name in ("T_s", "rec_dt"):
             r = getattr(self, name) / self.dt
-            _check(abs(r - round(r)) < 1e-6 and round(r) >= 1, name, getattr(self, name),
+            require(abs(r - round(r)) < 1e-6 and round(r) >= 1, name, getattr(self, name),
                    f"an integer multiple of dt = {self.dt}")
         if self.balancing_period is not None:
             r = self.balancing_period / self.dt
-            _check(abs(r - round(r)) < 1e-6 and round(r) >= 1, "balancing_period",
+            require(abs(r - round(r)) < 1e-6 and round(r) >= 1, "balancing_period",
                    self.balancing_period, f"None or an integer multiple of dt = {self.dt}")
-        _check(self.delay_samples in (0, 1), "delay_samples", self.delay_samples, "0 or 1")
-        _check(self.v_abort_factor > 1.0, "v_abort_factor", self.v_abort_factor, "> 1")
+        require(self.delay_samples in (0, 1), "delay_samples", self.delay_samples, "0 or 1")
+        require(self.v_abort_factor > 1.0, "v_abort_factor", self.v_abort_factor, "> 1")
 
 
 @dataclass
@@ -219,7 +212,7 @@ def run_engine(
         plant = build_plant(params, cfg.model, cfg.sorting, ss=steady_state(params, op))
     lc, ls, rec = loop_records(params, cfg)
     if record_submodules:
-        _check(is_submodule(plant), "record_submodules", record_submodules,
+        require(is_submodule(plant), "record_submodules", record_submodules,
                "False for the arm-averaged model (it has no submodules)")
         n_sub = rec.shape[0] * 6 * params.N
         check(Estimate("the per-submodule recording", memory_bytes=16.0 * n_sub,
