@@ -20,9 +20,9 @@ grimp = pytest.importorskip("grimp")
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _graph():
-    return grimp.build_graph("mmcsim", include_external_packages=False,
-                             exclude_type_checking_imports=True)
+def _graph(package: str = "mmcsim"):
+    # TYPE_CHECKING imports count: an annotation that needs a module above is a circle too
+    return grimp.build_graph(package, include_external_packages=False, cache_dir=None)
 
 
 def test_import_layers_contract_kept():
@@ -75,18 +75,57 @@ def _sccs(nodes, edges):
     return out
 
 
-def test_no_import_cycles():
-    """No module imports itself through others, function-local imports counted."""
-    g = _graph()
+def _cycles(g) -> list[list[str]]:
     nodes = sorted(g.modules)
     edges = {m: sorted(g.find_modules_directly_imported_by(m)) for m in nodes}
-    cycles = [sorted(c) for c in _sccs(nodes, edges) if len(c) > 1]
+    return sorted(sorted(c) for c in _sccs(nodes, edges) if len(c) > 1)
+
+
+def test_no_import_cycles():
+    """No module imports itself through others, function-local and TYPE_CHECKING imports
+    counted."""
+    assert _cycles(_graph()) == []
+
+
+def test_no_import_cycles_in_the_benchmarks():
+    """The benchmark scripts import each other as top-level modules (``benchmarks/`` on
+    ``sys.path``): no circle there either."""
+    import ast
+
+    names = {p.stem for p in (ROOT / "benchmarks").glob("*.py")}
+    edges = {}
+    for n in sorted(names):
+        tree = ast.parse((ROOT / "benchmarks" / f"{n}.py").read_text(encoding="utf-8"))
+        edges[n] = sorted({a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                           for a in node.names if a.name in names}
+                          | {node.module for node in ast.walk(tree)
+                             if isinstance(node, ast.ImportFrom) and node.module in names})
+    assert "icount_setup" in edges["icount"] and "icount_setup" in edges["icount_blocks"]
+    cycles = [sorted(c) for c in _sccs(sorted(names), edges) if len(c) > 1]
     assert not cycles, cycles
 
 
 def test_cycle_detector_finds_a_cycle():
     comps = _sccs(["a", "b", "c"], {"a": ["b"], "b": ["a"], "c": []})
     assert sorted(map(sorted, comps)) == [["a", "b"], ["c"]]
+
+
+def test_a_planted_circle_is_found(tmp_path, monkeypatch):
+    """A function-local import back from a subpackage, and a TYPE_CHECKING one, close a
+    circle the test sees."""
+    pkg = tmp_path / "plantedpkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from plantedpkg.sub import b\n")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "sub" / "b.py").write_text("def f():\n    from .. import c\n")
+    (pkg / "c.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                              "    from plantedpkg.a import x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert _cycles(_graph("plantedpkg")) == [["plantedpkg.a", "plantedpkg.c",
+                                              "plantedpkg.sub.b"]]
+    (pkg / "c.py").write_text("x = 1\n")
+    assert _cycles(_graph("plantedpkg")) == []
 
 
 def test_step_loop_has_at_most_eight_arguments():
