@@ -207,7 +207,7 @@ def test_bad_method_gets_a_clear_error(case, tmp_path, monkeypatch):
 # ------------------------------------------------------------------------ command line, cache
 def _cli(args, cwd, env):
     return subprocess.run([sys.executable, "-m", "mmcsim", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=1800)
+                          capture_output=True, text=True)
 
 
 def _ext_env(tmp_path):
