@@ -29,6 +29,11 @@ def cores() -> int:
     return os.cpu_count() or 1
 
 
+def worker_count(n_jobs: int | None) -> int:
+    """Local worker processes for ``n_jobs``: itself if positive, else :func:`cores`."""
+    return n_jobs if n_jobs and n_jobs > 0 else cores()
+
+
 def machine_info() -> dict:
     """CPU model, cores (``nproc``, affinity), Python, numpy, numba and the platform."""
     import numba

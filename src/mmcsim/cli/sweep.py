@@ -142,8 +142,7 @@ def main(args: argparse.Namespace) -> int:
     int
         The exit code.
     """
-    import os
-
+    from mmcsim._machine import worker_count
     from mmcsim.io.paths import check_output_folder, name_component, user_path
     from mmcsim.studies.budget import estimate_sweep
     from mmcsim.sweep.runner import sweep_run_estimate
@@ -158,7 +157,7 @@ def main(args: argparse.Namespace) -> int:
         shape = dict(zip(study.axes, study.shape, strict=True))
         pts = study.points()
         run = sweep_run_estimate(pts)
-        jobs = args.jobs or os.cpu_count() or 1
+        jobs = worker_count(args.jobs)
         est = estimate_sweep(study.size, run, 1 if args.backend != "joblib" else jobs)
         print(f"{study.name}: {study.size} points {shape}, "
               f"{len({p.run_id for p in pts})} distinct runs -> {out}")

@@ -19,7 +19,6 @@ import csv
 import io
 import json
 import math
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -226,7 +225,9 @@ def reproduce(
                  "rec_dt": 1e-4 if (s, m) in FINE else base_dt, "run_dir": str(run_dir),
                  "overrides": overrides or {}}
                 for s, m in pairs]
-    jobs = jobs or os.cpu_count() or 1
+    from mmcsim._machine import worker_count
+
+    jobs = worker_count(jobs)
     # every scenario is built (validated) and estimated before anything is written
     from mmcsim.studies.scenario import check_operating_point
 

@@ -673,8 +673,9 @@ def run_sweep(
 
     check(estimate_sweep(study.size), limits, allow_large, "pass --allow-large", False)
     points = study.points()
-    workers = 1 if backend in ("serial", "dask") else (
-        n_jobs if n_jobs and n_jobs > 0 else os.cpu_count() or 1)
+    from mmcsim._machine import worker_count
+
+    workers = 1 if backend in ("serial", "dask") else worker_count(n_jobs)
     run_est = sweep_run_estimate(points)
     if run_est is not None:
         check(run_est, limits, allow_large, "pass --allow-large")
