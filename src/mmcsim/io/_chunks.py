@@ -13,6 +13,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from mmcsim._text import shown
+from mmcsim.io.budget import export_samples
 from mmcsim.io.dataset import check_time
 
 #: Samples per block of the streamed exports.
@@ -61,10 +62,10 @@ def n_resampled(t: np.ndarray, rate: float | None) -> int:
         exports write a sample rate and time stamps from it) or a bad rate.
     """
     check_time(t, "the result")
-    if rate is None or t.size < 2:
-        return int(t.size)
-    check_rate(rate)
-    return int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1
+    if rate is not None and t.size >= 2:
+        check_rate(rate)
+    return export_samples(float(t[0]) if t.size else 0.0, float(t[-1]) if t.size else 0.0,
+                          int(t.size), rate)
 
 
 def resampled_chunks(t: np.ndarray, values: np.ndarray, rate: float | None,
