@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from mmcsim._text import require
 from mmcsim.control.design import (
     design_current_pi,
     design_energy_pi,
@@ -117,11 +118,6 @@ from mmcsim.refcalc.vertical import RCOND, _mag
 _SQ2 = math.sqrt(2.0)
 _INV_SQ3 = 1.0 / math.sqrt(3.0)
 _S120 = math.sqrt(3.0) / 2.0
-
-
-def _check(cond: bool, name: str, value, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"parameter {name!r} = {value!r} is not allowed: must be {allowed}")
 
 
 # ------------------------------------------------------------------------------------------
@@ -381,44 +377,44 @@ class ControlConfig:
     method5_rho: float | str = "auto"
 
     def __post_init__(self) -> None:
-        _check(self.limiter in ("headroom", "fixed"), "limiter", self.limiter,
+        require(self.limiter in ("headroom", "fixed"), "limiter", self.limiter,
                "'headroom' or 'fixed'")
-        _check(self.limit_rule in ("auto", *RULES), "limit_rule", self.limit_rule,
+        require(self.limit_rule in ("auto", *RULES), "limit_rule", self.limit_rule,
                "'auto', 'scale', 'clip' or 'damp'")
         for name in ("arm_overload", "limit_peak_frac"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            require(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v > 0, name, v, "a finite number > 0")
         for name in ("limit_energy_margin", "limit_volt_margin"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            require(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v >= 0, name, v, "a finite number >= 0")
         object.__setattr__(self, "method", method_spec(self.method))
-        _check(isinstance(self.method5_eps, (int, float)) and 1e-16 <= self.method5_eps <= 1.0,
+        require(isinstance(self.method5_eps, (int, float)) and 1e-16 <= self.method5_eps <= 1.0,
                "method5_eps", self.method5_eps, "a number in [1e-16, 1]")
-        _check(self.method5_rho == "auto" or (
+        require(self.method5_rho == "auto" or (
             isinstance(self.method5_rho, (int, float)) and not isinstance(self.method5_rho, bool)
             and 0.0 <= self.method5_rho <= 1e6), "method5_rho", self.method5_rho,
             "'auto' or a number in [0, 1e6]")
-        _check(self.U0_mode in ("paper", "residual"), "U0_mode", self.U0_mode,
+        require(self.U0_mode in ("paper", "residual"), "U0_mode", self.U0_mode,
                "'paper' or 'residual'")
         for name in ("T_s", "f_cc", "tau_res", "f_pll", "f_E_total", "f_E_horizontal",
                      "f_E_vertical", "i_lim", "I_sum_max", "v_sm_max", "v_arm_min",
                      "i_arm_max", "om_time"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
+            require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
                    "a finite number > 0")
         for name in ("U0_kp", "U0_ki", "U0_margin", "om_margin"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v,
+            require(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v,
                    "a finite number >= 0")
-        _check(self.f_cc < 0.2 / self.T_s, "f_cc", self.f_cc,
+        require(self.f_cc < 0.2 / self.T_s, "f_cc", self.f_cc,
                f"< {0.2 / self.T_s:.0f} Hz (0.2/T_s) for the sampling delay")
-        _check(self.v_sm_max > 1.0, "v_sm_max", self.v_sm_max, "> 1 pu")
-        _check(self.v_arm_min < 1.0, "v_arm_min", self.v_arm_min, "< 1 pu")
-        _check(isinstance(self.refcalc_every, int) and 1 <= self.refcalc_every <= 50,
+        require(self.v_sm_max > 1.0, "v_sm_max", self.v_sm_max, "> 1 pu")
+        require(self.v_arm_min < 1.0, "v_arm_min", self.v_arm_min, "< 1 pu")
+        require(isinstance(self.refcalc_every, int) and 1 <= self.refcalc_every <= 50,
                "refcalc_every", self.refcalc_every, "an integer in 1..50")
-        _check(isinstance(self.pinv_rcond, (int, float)) and 0.0 < self.pinv_rcond < 1.0,
+        require(isinstance(self.pinv_rcond, (int, float)) and 0.0 < self.pinv_rcond < 1.0,
                "pinv_rcond", self.pinv_rcond, "a number in (0, 1)")
 
 
@@ -522,7 +518,7 @@ def frt_table_array(frt_table: np.ndarray | None) -> np.ndarray:
     if frt_table is None:
         frt_table = np.array([[0.0, np.nan, np.nan]])
     frt_table = np.ascontiguousarray(frt_table, dtype=np.float64)
-    _check(frt_table.ndim == 2 and frt_table.shape[1] == 3, "frt_table", frt_table.shape,
+    require(frt_table.ndim == 2 and frt_table.shape[1] == 3, "frt_table", frt_table.shape,
            "an (n, 3) array [t_from, Re I_s+, Im I_s+]")
     return frt_table
 
