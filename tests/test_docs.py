@@ -222,7 +222,7 @@ def test_the_user_guide_lists_the_attributes_result_nc_has(tmp_path):
 
 def test_one_speed_figure_for_the_models_from_the_benchmarks():
     """Every page states the same speed of the two models, the one of docs/benchmarks.md
-    (newest section), which is also the table the time estimates use."""
+    (its first section, "Closed-loop engine"), which is also the table the time estimates use."""
     from mmcsim.studies.budget import COST
 
     newest = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8").split("\n## ")[1]

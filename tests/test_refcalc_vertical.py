@@ -156,7 +156,7 @@ def test_register_paths_are_the_array_kernels_bit_for_bit():
     """The kernel's scalar paths, 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1, 3), against the
     array kernels they stand for (``_build_matrix``, ``_factor``, ``_smallest_sv``,
     ``_solve_refined``), step by step in the same order: the same currents and sigma_min to the
-    last bit on unlimited, regular points (docs/benchmarks.md, "3x3 path in registers").
+    last bit on unlimited, regular points.
     """
     from mmcsim.refcalc.vertical import (
         _build_matrix,

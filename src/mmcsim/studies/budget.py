@@ -44,7 +44,7 @@ from mmcsim.sim.signals import RECORD_ROW
 if TYPE_CHECKING:  # pragma: no cover
     from mmcsim.studies.scenario import Scenario
 
-#: Measured cost of the engine (``docs/benchmarks.md``, the newest section: the reference
+#: Measured cost of the engine (``docs/benchmarks.md``, "Closed-loop engine": the reference
 #: machine, closed loop, 7 s at the paper's ratings): real-time factor (simulated seconds per
 #: wall second) at the reference plant step :data:`REFERENCE` ``dt`` and, for the
 #: per-submodule model, at ``N = REFERENCE["N"]`` (averaged 67.3x, per submodule 26.2x);
