@@ -303,14 +303,14 @@ class ControlConfig:
         (default): per phase, from the arm current rating, arm voltage and arm energy headroom
         left by the grid current, the DC additive currents and U_diff^0DC
         (:func:`mmcsim.refcalc.limiter.ac_headroom`). ``"fixed"``: ``I_sum_max`` for every
-        phase, the whole solution scaled (the behaviour before issue 14, bit for bit with
+        phase, the whole solution scaled (the library's single limit of the paper, with
         ``limit_rule = "auto"``).
     limit_rule : {"auto", "scale", "clip", "damp"}
         How a method's solution is brought inside the limits (:mod:`mmcsim.refcalc.limiter`):
         scale the whole vector, clip each phase's power request to what its allowed current
         can move, or damp the weak singular directions (Tikhonov, lambda from the vertical
         loop gain, :func:`mmcsim.refcalc.limiter.damping_lambda`). ``"auto"``: ``"scale"``
-        with the fixed limiter (today's path), ``"damp"`` with the headroom limiter
+        with the fixed limiter, ``"damp"`` with the headroom limiter
         (``docs/transients.md`` compares the three). Method 5 has its own allocation and
         uses only the limiter's per-phase limits.
     arm_overload : float

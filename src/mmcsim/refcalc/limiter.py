@@ -33,7 +33,7 @@ gives the derivation and the comparison on the case studies):
    solution of :math:`M x = b`:
 
    - ``RULE_SCALE``: the exact solution, the whole vector scaled by
-     :math:`\min_k I_{max}^k / |I^k|` when a phase exceeds its limit (today's rule, per phase);
+     :math:`\min_k I_{max}^k / |I^k|` when a phase exceeds its limit (the fixed limiter's rule, per phase);
    - ``RULE_CLIP``: the request :math:`b^k` of each phase is first clipped to the power that phase
      can move with its allowed current, :math:`|b^k| \le g_k I_{max}^k`, where
      :math:`g_k = |w_k|` is the phase's lever (:math:`P^k = \mathrm{Re}(I^k w_k)`, from the

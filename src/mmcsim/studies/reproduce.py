@@ -332,7 +332,7 @@ def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: st
     agree = sum(bool(r["outcome_agrees"]) for r in rows)
     ts, tc, te = TIMINGS[timing]
     lines = [
-        "# mmcsim reproduction of the paper's comparison",
+        "# Report of mmcsim reproduce",
         "",
         f"mmcsim {__version__}; model `{model}`; fault at {ts} s, cleared at {tc} s, run to "
         f"{te} s. Outcome categories: trip / drift (sustained vertical energy drift at "

@@ -602,7 +602,7 @@ def load_study(path: str | Path, allow_large: bool = False) -> Study:
 #: ``sequence`` ratios are ``num`` values 0-1.5 plus each method's exactly singular ratio
 #: (:func:`preset_ratios`).
 PRESETS = {
-    # "dense": the 10,000-run benchmark map of issue 12 (6 methods x 48 ratios x 36 angles)
+    # "dense": the 10,000-run map of docs/benchmarks.md (6 methods x 48 ratios x 36 angles)
     "sequence": {"coarse": (7, 12), "fine": (31, 36), "dense": (45, 36)},
     "bollen": {"coarse": (6,), "fine": (21,)},
 }

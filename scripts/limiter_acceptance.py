@@ -14,8 +14,8 @@ method's matrix stays well-conditioned, the do-no-harm counts and the paper's he
 
 Run::
 
-    PYTHONPATH=src python scripts/issue14_acceptance.py --out issue14_runs [--jobs 2]
-    PYTHONPATH=src python scripts/issue14_acceptance.py --out /tmp/a --rule scale   # other rule
+    PYTHONPATH=src python scripts/limiter_acceptance.py --out limiter_runs [--jobs 2]
+    PYTHONPATH=src python scripts/limiter_acceptance.py --out /tmp/a --rule scale   # other rule
 """
 
 from __future__ import annotations
