@@ -4,7 +4,8 @@ Two checks without Sphinx or network:
 
 - **Prose.** The pages (``README.md``, ``docs/*.md``) and the sources' docstrings and comments
   (``src/**/*.py``) carry no tracker numbers, development dates, commit hashes or diary phrasing
-  (:data:`PATTERNS`, :data:`HEADING_PATTERNS`); history belongs in ``CHANGELOG.md`` and the commit messages.
+  (:data:`PATTERNS`, :data:`HEADING_PATTERNS`); history belongs in ``CHANGELOG.md`` and the
+  commit messages.
 - **Links.** Every relative Markdown link and every ``{doc}`` reference of ``README.md`` and
   ``docs/*.md`` names a file (or a generated page: the API reference, the gallery) that exists,
   and a ``#fragment`` names a heading of the target page; a reference to another page of the
@@ -26,8 +27,11 @@ PATTERNS = [
     (r"\b[Ii]ssues?[ -]\d+", "a tracker number"),
     (r"(?<=[\s(\[])#\d{1,5}\b", "a tracker reference"),
     (r"\b20\d\d-[01]\d-[0-3]\d\b", "a date of development"),
-    (r"\bcommits? (?=[0-9a-f]*\d)[0-9a-f]{7,40}\b", "a commit hash"),
+    (r"\bcommits?\s+(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b", "a commit hash"),
     (r"\bas before\b", "diary phrasing (\"as before\")"),
+    (r"\b(?:used|quoted|measured) before\b(?! (?:any|the|it|a|each|inception|clearance))",
+     "diary phrasing (\"used before\")"),
+    (r"\b[Hh]istory(?: \([^)]*\))?[.:]", "a history paragraph"),
     (r"\b(?:this|previous|last|a later|that) session\b", "diary phrasing (a session)"),
     (r"\btoday's\b", "diary phrasing (\"today's\")"),
 ]
@@ -53,9 +57,11 @@ def violations(text: str, markdown: bool = True) -> list[tuple[int, str, str]]:
 
 def test_the_patterns_find_what_they_are_for():
     # each pattern catches its kind of phrase and leaves ordinary prose alone
-    planted = ("as before issue 14\nsee #12 for it\nmeasured 2026-12-24\nat commit 3bb4b79\n"
-               "in this session\ntoday's code\n## Targets (since the new host)\n")
-    assert sorted(what for _, _, what in violations(planted)) == sorted(w for _, w in PATTERNS + HEADING_PATTERNS)
+    planted = ("as before issue 14\nsee #12 for it\nmeasured 2026-12-24\nat commit\n3bb4b79\n"
+               "in this session\ntoday's code\n## Targets (since the new host)\n"
+               "the iteration used before\nHistory (found in review).\n")
+    found = sorted(what for _, _, what in violations(planted))
+    assert found == sorted(w for _, w in PATTERNS + HEADING_PATTERNS)
     clean = ('color="#111111"\n20 us per step\nthe commit message\n## Targets\nIssues with '
              "input are refused\nas shown before\n")
     assert violations(clean) == []
@@ -158,3 +164,88 @@ def test_other_pages_are_linked_not_named_as_code(page):
     named = [m.group(0) for m in re.finditer(r"`(?:docs/)?([\w-]+\.md)`(?!\])", text)
              if (DOCS / m.group(1)).is_file()]  # `report.md`, a file a command writes, is fine
     assert not named, f"{page.name}: write these as links: {sorted(set(named))}"
+
+
+# ------------------------------------------------------------------------------ rendering
+
+def _unescaped_pipes(line: str) -> int:
+    return len(re.findall(r"(?<!\\)\|", line))
+
+
+def table_defects(text: str) -> list[str]:
+    """Rows of a Markdown table whose cell count differs from the header's (a ``|`` in a cell,
+    such as ``|U⁺|``, must be written ``\\|``, or the row renders as raw Markdown)."""
+    lines = FENCE.sub(lambda m: "\n" * m.group(0).count("\n"), text).split("\n")
+    bad, i = [], 0
+    while i < len(lines):
+        head = lines[i].strip()
+        if (head.startswith("|") and i + 1 < len(lines)
+                and re.fullmatch(r"\|[\s:|-]+\|", lines[i + 1].strip())):
+            n, j = _unescaped_pipes(head), i + 2
+            while j < len(lines) and lines[j].strip().startswith("|"):
+                if _unescaped_pipes(lines[j].strip()) != n:
+                    bad.append(f"line {j + 1}: {lines[j].strip()[:60]}")
+                j += 1
+            i = j
+        else:
+            i += 1
+    return bad
+
+
+def test_the_table_check_finds_a_pipe_in_a_cell():
+    good = "| a | b |\n|---|---|\n| \\|U\\| | 2 |\n"
+    assert table_defects(good) == []
+    assert len(table_defects("| a | b |\n|---|---|\n| |U| | 2 |\n")) == 1
+
+
+@pytest.mark.parametrize("page", link_pages(), ids=lambda p: p.name)
+def test_table_rows_have_the_header_cells(page):
+    assert table_defects(page.read_text(encoding="utf-8")) == []
+
+
+PROTECTED = re.compile(r"`[^`\n]*`|\$\$.*?\$\$|(?<![\\$])\$[^$\n]+\$|\*\*|\\\*|^\s*\* ",
+                       re.S | re.M)
+
+
+def stray_stars(para: str) -> list[int]:
+    """Positions of the ``*`` of a paragraph that open or close no emphasis.
+
+    An emphasis opens with ``*`` after a space (or an opening bracket) and before a non-space,
+    and closes with the next ``*`` after a non-space and before a space or punctuation. Any
+    other single ``*`` (a reference mark: ``P*``, ``I_sum⁺*``) must be escaped, ``\\*``, or
+    two of them turn the text between into italics. Code, math, ``**`` and list bullets are
+    left alone.
+    """
+    spans = [(m.start(), m.end()) for m in PROTECTED.finditer(para)]
+    stars = [i for i, c in enumerate(para) if c == "*" and not any(a <= i < b for a, b in spans)]
+    stray, k = set(stars), 0
+    while k < len(stars):
+        i = stars[k]
+        before = para[i - 1] if i else " "
+        after = para[i + 1] if i + 1 < len(para) else " "
+        if (before.isspace() or before in "([/\"'") and not after.isspace():
+            for j in range(k + 1, len(stars)):
+                c = stars[j]
+                nxt = para[c + 1] if c + 1 < len(para) else " "
+                if not para[c - 1].isspace() and (nxt.isspace() or nxt in ".,;:)]!?'\"-"):
+                    stray -= {i, c}
+                    k = j
+                    break
+        k += 1
+    return sorted(stray)
+
+
+def reference_stars(text: str) -> list[str]:
+    """The paragraphs (their first line) with a stray ``*`` (:func:`stray_stars`)."""
+    return [para.strip().splitlines()[0][:60]
+            for para in re.split(r"\n\s*\n", FENCE.sub("", text)) if stray_stars(para)]
+
+
+def test_the_star_check_finds_a_reference_mark_read_as_emphasis():
+    assert reference_stars("the references P*, Q* of the loop") != []
+    assert reference_stars("the references P\\*, Q\\* of the loop, *emphasis* and **bold**") == []
+
+
+@pytest.mark.parametrize("page", link_pages(), ids=lambda p: p.name)
+def test_reference_marks_are_escaped(page):
+    assert reference_stars(page.read_text(encoding="utf-8")) == []

@@ -99,6 +99,37 @@ def _assigned(mod: ModuleType) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def _documented(mod: ModuleType) -> set[str]:
+    """Names of the module's top-level assignments that carry a ``#:`` doc comment.
+
+    The comment is on the line(s) just above the assignment or after it on the same line, as
+    autodoc reads it; a constant without one would show the help of its type (``int``,
+    ``float``, ``tuple``), so the API pages leave it out.
+    """
+    try:
+        src = inspect.getsource(mod)
+    except (OSError, TypeError):
+        return set()
+    lines = src.splitlines()
+    out = set()
+    for node in ast.parse(src).body:
+        if isinstance(node, ast.Assign):
+            targets = node.targets
+        elif isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        else:
+            continue
+        above = node.lineno - 2
+        documented = "#:" in lines[node.lineno - 1]
+        while above >= 0 and lines[above].lstrip().startswith("#"):
+            documented = documented or lines[above].lstrip().startswith("#:")
+            above -= 1
+        if documented:
+            for t in targets:
+                out.update(n.id for n in ast.walk(t) if isinstance(n, ast.Name))
+    return out
+
+
 def _classify(mod: ModuleType):
     """Split a module's public names into what it defines and what it re-exports."""
     has_all = hasattr(mod, "__all__")
@@ -106,6 +137,8 @@ def _classify(mod: ModuleType):
     froms = _import_froms(mod)
     assigned = set(_assigned(mod))
     names = list(mod.__all__) if has_all else [n for n in vars(mod) if not n.startswith("_")]
+    names = list(dict.fromkeys(names))  # a name listed twice is documented once
+    documented = _documented(mod)
     functions, classes, data, reexports = [], [], [], []
     for name in names:
         if name in lazy:
@@ -128,8 +161,14 @@ def _classify(mod: ModuleType):
         # data: defined here if assigned here; re-exported if imported from another module
         if name in froms and name not in assigned:
             if has_all:
-                reexports.append((name, _resolve_data(froms[name])))
-        elif name in assigned:
+                home_path = _resolve_data(froms[name])
+                home_mod, _, home_name = home_path.rpartition(".")
+                try:
+                    if home_name in _documented(importlib.import_module(home_mod)):
+                        reexports.append((name, home_path))
+                except ImportError:
+                    pass
+        elif name in assigned and name in documented:
             data.append(name)
     return functions, classes, data, reexports
 
@@ -258,8 +297,9 @@ def generate(out_dir: Path, package: str = "mmcsim") -> list[str]:
     top = [m for m in mods if m.count(".") <= 1]
     ordered = [m for m in PACKAGE_ORDER if m in top] + sorted(set(top) - set(PACKAGE_ORDER))
     # included by docs/api/index.rst (.inc: not a page of its own)
-    _write(out_dir / "packages.inc", ".. toctree::\n   :maxdepth: 1\n\n"
-           + "".join(f"   generated/{m}\n" for m in ordered))
+    # a table of the packages with their summary lines, then the (hidden) navigation
+    _write(out_dir / "packages.inc", _table(ordered) + ".. toctree::\n   :hidden:\n   "
+           ":maxdepth: 1\n\n" + "".join(f"   generated/{m}\n" for m in ordered))
     stale = {p.stem for p in out_dir.glob("*.rst")} - set(mods)
     for s in stale:
         (out_dir / f"{s}.rst").unlink()

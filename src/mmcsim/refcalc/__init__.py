@@ -56,8 +56,6 @@ _invalidate_stale(method5_core)
 
 __all__ = [
     "METHOD5_NAME",
-    "method5_matrix",
-    "solve_method5",
     "ALPHA",
     "abc_to_seq",
     "seq_to_abc",

@@ -33,7 +33,8 @@ gives the derivation and the comparison on the case studies):
    solution of :math:`M x = b`:
 
    - ``RULE_SCALE``: the exact solution, the whole vector scaled by
-     :math:`\min_k I_{max}^k / |I^k|` when a phase exceeds its limit (the fixed limiter's rule, per phase);
+     :math:`\min_k I_{max}^k / |I^k|` when a phase exceeds its limit (the fixed limiter's rule,
+     per phase);
    - ``RULE_CLIP``: the request :math:`b^k` of each phase is first clipped to the power that phase
      can move with its allowed current, :math:`|b^k| \le g_k I_{max}^k`, where
      :math:`g_k = |w_k|` is the phase's lever (:math:`P^k = \mathrm{Re}(I^k w_k)`, from the
@@ -573,9 +574,9 @@ def limited_reference_core(
         res[k] = b[k]
     # the matrix, its factors and the solution in scalars (registers), as in the reference
     # kernel's paths (vertical._reference_core): the same helpers in the same order as the
-    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined) that this kernel
-    # used before, so bit for bit those (checked on typical and extreme points, every rule
-    # and method; docs/benchmarks.md); the singular case (truncated SVD) runs on the arrays.
+    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined), so bit for bit
+    # those (checked on typical and extreme points, every rule and method); the singular case
+    # (truncated SVD) runs on the arrays.
     # The scratch M, A, v, bn and y serve that case and the tail; betas and g are unused.
     r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     if rule == RULE_CLIP:
