@@ -55,8 +55,8 @@ files = [
 ]
 csv = write_signals_csv(ds, out / "internal_D_energies.csv", signals="E_ul_f,E_ab_f,U0dc")
 for cfg, dat in files:
-    print(f"wrote {cfg} + {dat.name}")
-print(f"wrote {csv}")
+    print(f"wrote {cfg.name} + {dat.name}")
+print(f"wrote {csv.name}")
 
 # %%
 # Read back

@@ -84,4 +84,4 @@ fig.suptitle("Internal singular sag D: Method 4 (paper) and Method 5 (joint allo
 # Save
 # ----
 plots.save_figure(fig, out / "method5_internal_sag.png")
-print(f"wrote {out / 'method5_internal_sag.png'} and {out / 'method5_internal_sag_metrics.csv'}")
+print("wrote method5_internal_sag.png and method5_internal_sag_metrics.csv")

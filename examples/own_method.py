@@ -89,4 +89,4 @@ fig.suptitle("AC-grid singular sag C: Method 4 and damped least squares (my_meth
              fontsize=10)
 out.mkdir(parents=True, exist_ok=True)
 fig.savefig(out / "own_method.png", dpi=110)
-print(f"wrote {out / 'own_method.png'} and {out / 'own_method_metrics.csv'}")
+print("wrote own_method.png and own_method_metrics.csv")

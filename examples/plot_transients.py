@@ -96,7 +96,7 @@ def main(argv=None) -> None:
         fig = mechanism_figure(sigs, title, (tlim[0], t_after))
         path = out / f"transients_{tag}.png"
         fig.savefig(path, dpi=110)
-        print(f"wrote {path}")
+        print(f"wrote {Path(path).name}")
 
 
 if __name__ == "__main__":

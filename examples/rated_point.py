@@ -71,4 +71,4 @@ plots.plot_energies(res, ax=axs[1, 1], kind="all")
 # :meth:`Result.save <mmcsim.results.result.Result.save>` writes the netCDF result file.
 plots.save_figure(fig, out / "rated_point.png")
 res.save(out / "rated_point.nc")
-print(f"wrote {out / 'rated_point.png'} and {out / 'rated_point.nc'}")
+print("wrote rated_point.png and rated_point.nc")

@@ -88,4 +88,4 @@ if args.readme:
     fig.savefig("docs/figures/readme.png", dpi=130)
     print("wrote docs/figures/readme.png")
 plots.save_figure(fig, out / "singular_sag.png")
-print(f"wrote {out / 'singular_sag.png'} and {out / 'singular_sag_metrics.csv'}")
+print("wrote singular_sag.png and singular_sag_metrics.csv")

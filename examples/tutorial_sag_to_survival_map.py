@@ -63,7 +63,9 @@ fig = res.plot("energies")
 # 2. The same sag, another method
 # -------------------------------
 # Method 0 computes the additive current references from the grid voltage. At this sag its
-# matrix is singular, it cannot steer the vertical energy and the protection trips.
+# matrix is singular: during the fault it cannot correct the vertical energy offset that the
+# inception leaves. The limiter keeps its currents inside the arms' headroom, so the converter
+# does not trip, and the offset is corrected once the fault clears (the summary's "recovered").
 res0 = mmcsim.run("ac_C", method=0, model="averaged", overrides=TIMING)
 print(res0.summary())
 
@@ -74,13 +76,14 @@ plots.plot_method_comparison({"Method 0": res0, "Method 4": res}, ax=ax, quantit
 # 3. A grid of sags
 # -----------------
 # A study is a base scenario plus axes; every grid point is one run. The same table as a
-# TOML study file would go to ``mmcsim sweep`` (see :doc:`/sweeps`). Here: all five
-# methods, type C sags with retained voltages from 0 to 0.8 pu, the symmetric phase a, b or c.
+# TOML study file would go to ``mmcsim sweep`` (see :doc:`/sweeps`). Here: the paper's Methods
+# 0-4 and mmcsim's Method 5, type C sags with retained voltages from 0 to 0.8 pu, the symmetric
+# phase a, b or c.
 study = study_from_dict({
-    "study": {"name": "tutorial", "description": "Methods 0-4, Bollen C sags"},
+    "study": {"name": "tutorial", "description": "Methods 0-5, Bollen C sags"},
     "base": {"sim": {"model": "averaged", "t_end": 0.5, "rec_dt": 1e-3},
              "fault": {"kind": "bollen", "sag_type": "C", "t_start": 0.1, "t_clear": 0.35}},
-    "axes": {"control.method": [0, 1, 2, 3, 4],
+    "axes": {"control.method": [0, 1, 2, 3, 4, 5],
              "fault.V": [0.0, 0.05, 0.1, 0.2, 0.4, 0.8],
              "fault.phase": ["a", "b", "c"]},
 })
@@ -100,14 +103,18 @@ print(table.groupby("control.method")["outcome"].value_counts().unstack(fill_val
 # %%
 # 4. The survival map
 # -------------------
-# Each cell is one run, coloured by outcome. Only V = 0 breaks Methods 0 and 1: there the
-# grid voltage's sequences have equal magnitude and the matrix of a grid-voltage method is
-# singular; Methods 2-4 use the differential voltage and survive everywhere on this grid.
+# Each cell is one run, coloured by outcome. No run trips. With a fault of only 0.25 s, a deep
+# sag (small V) ends with the vertical energy offset of its inception not yet corrected at
+# clearance, a *drift*: for Methods 0 and 1 (grid-voltage methods, singular at V = 0, where the
+# grid voltage's sequences have equal magnitude) at V = 0 on every phase and up to V = 0.1 on
+# phases a and c; for Methods 2-4 (differential-voltage methods) on phases a and c only, up to
+# V = 0.05 or 0.1. Method 5 corrects the offset within the fault at every point of this grid.
+# The table above counts the same.
 codes = {"survives": 0, "drifts": 1, "trips": 2, "blow-up": 3, "error": 4}
 colours = ["#4caf50", "#ffb300", "#e53935", "#8e24aa", "#9e9e9e"]
 Vs = sorted(table["fault.V"].unique())
-fig, axes = plt.subplots(1, 5, figsize=(11, 2.8), sharey=True, layout="constrained")
-for method, ax in zip(range(5), axes, strict=True):
+fig, axes = plt.subplots(1, 6, figsize=(12, 2.8), sharey=True, layout="constrained")
+for method, ax in zip(range(6), axes, strict=True):
     sub = table[table["control.method"] == method]
     grid = sub.pivot(index="fault.phase", columns="fault.V", values="outcome").map(codes.get)
     ax.imshow(grid.to_numpy(float), cmap=plt.matplotlib.colors.ListedColormap(colours),
@@ -128,7 +135,9 @@ fig.suptitle("Survival of Bollen type C sags (0.25 s fault)", fontsize=11)
 files = make_maps(sweep_dir)
 print("wrote", ", ".join(p.name for p in files))
 img = plt.imread(files[0])
-fig, ax = plt.subplots(figsize=(11, 11 * img.shape[0] / img.shape[1]), layout="constrained")
+# (drawn at the file's own resolution, so that the page shows it as readable as the file)
+fig, ax = plt.subplots(figsize=(img.shape[1] / 100, img.shape[0] / 100), dpi=100,
+                       layout="constrained")
 ax.imshow(img)
 ax.set_axis_off()
 

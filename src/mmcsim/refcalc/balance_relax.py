@@ -101,7 +101,7 @@ def lin(v: np.ndarray) -> np.ndarray:
 
 
 def var_bounds(model: BalanceModel) -> np.ndarray:
-    r"""A-priori bounds |z_j| <= b_j that every true state satisfies (scaled units).
+    r"""A-priori bounds :math:`|z_j| \le b_j` that every true state satisfies (scaled units).
 
     - :math:`|U_0| \le V_b`: the mean arm voltage :math:`V_b - R I_{dc} \mp U_0` of both arms
       is >= 0;
@@ -311,12 +311,14 @@ class Relaxation:
         return out
 
     def certificate(self, A, b, y, n_eq, n_nn, n_top) -> dict:
-        """Check a Farkas certificate of primal infeasibility.
+        r"""Check a Farkas certificate of primal infeasibility.
 
         ``y`` is projected onto the dual cone K* (free, non-negative, second-order cones, PSD
-        cone: exactly in K* up to rounding); with r = A^T y, a feasible x would give
-        b . y >= r . x >= -|r| |x|, and |x| = ||Z||_F <= tr Z <= the a-priori trace bound.
-        So b . y + |r| bound < 0 proves that no state satisfies the relaxation.
+        cone: exactly in K* up to rounding); with :math:`r = A^T y`, a feasible x would give
+        :math:`b \cdot y \ge r \cdot x \ge -\lVert r\rVert \lVert x\rVert`, and
+        :math:`\lVert x\rVert = \lVert Z\rVert_F \le \operatorname{tr} Z \le` the a-priori trace
+        bound. So :math:`b \cdot y + \lVert r\rVert \cdot \text{bound} < 0` proves that no state
+        satisfies the relaxation.
 
         Parameters
         ----------
@@ -332,7 +334,7 @@ class Relaxation:
         Returns
         -------
         dict
-            ``proven`` (bool), ``value`` (b . y + |r| bound, scaled), ``residual``.
+            ``proven`` (bool), ``value`` (b . y + norm(r) bound, scaled), ``residual``.
         """
         y = y.copy()
         o = n_eq

@@ -13,7 +13,8 @@ for each set ``s`` in :data:`BOUND_SETS`: ``s_status`` (survivable / infeasible 
 undecided, :data:`mmcsim.refcalc.balance_bound.STATUSES`), ``s_feasible`` (true / false /
 empty), ``s_mv_in_MW``, ``s_mv_out_MW``, ``s_mh_in_MW``, ``s_mh_out_MW`` (inner and outer
 margins, empty where not computed), ``s_Uz_kV``, ``s_U0_kV``, ``s_J_A`` (the certified
-balanced state's |U_z|, U_diff^0DC and largest second-harmonic current), ``s_top_slack_kV``
+balanced state's magnitude of U_z, U_diff^0DC and largest second-harmonic current),
+``s_top_slack_kV``
 (its smallest top-voltage slack).
 """
 

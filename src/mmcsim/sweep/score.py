@@ -8,7 +8,7 @@ the short fault timing), and one report gives:
    AC-grid singular sags C-G, internal singular sags C-G, internal D with the Table III
    +-5 % and +-10 % arm impedances) on the arm-averaged model: outcome (survives / drifts /
    trips), peak vertical and horizontal energy deviation, drift at clearance, recovery time;
-2. **the survival map** over U-/U+ at |U+| = 0.5 pu (``mmcsim map --preset sequence``, dense
+2. **the survival map** over U-/U+ at ``|U+| = 0.5`` pu (``mmcsim map --preset sequence``, dense
    by default: 1728 points per method) with the outcome counts, and the *do-no-harm* count
    against the same grid with the vertical energy loops off: points where the converter
    without vertical control rides through and the method trips;
@@ -207,7 +207,7 @@ def _configuration(model, resolution, scenarios, study, cost_points) -> dict:
 def cost_inputs(n: int = 400, seed: int = 0) -> np.ndarray:
     """Inputs a reference method sees on the sequence map's plane, for timing it.
 
-    Sags of the ``sequence`` preset plane (|U+| = 0.5 pu, |U-|/|U+| in 0..1.5, any angle,
+    Sags of the ``sequence`` preset plane (``|U+| = 0.5`` pu, ``|U-|/|U+|`` in 0..1.5, any angle,
     the preset's fault-ride-through current), in steady state (U_diff = U_g + Z_eq I_s), with
     random vertical power requests up to 0.05 pu per phase and the fixed limiter's limits.
 
