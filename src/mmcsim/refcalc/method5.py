@@ -1778,7 +1778,7 @@ def method5_matrix(
     ndarray, shape (3, 5)
         ``A`` with :math:`(P^a, P^b, P^c)/S_{ref} = A\,x` for the scaled unknowns
         :math:`x = [\mathrm{Re} I^+, \mathrm{Im} I^+, \mathrm{Re} I^-, \mathrm{Im} I^-]/I_{ref}`
-        and :math:`x_5 = U_{diff}^{0DC}/U_{ref}` (the issue's order, ``+`` before ``-``).
+        and :math:`x_5 = U_{diff}^{0DC}/U_{ref}` (the sequence order, ``+`` before ``-``).
     """
     s = _scale_arg(scale)
     M = np.empty((3, 4))

@@ -245,7 +245,7 @@ def thd(x: np.ndarray, dt: float, f1: float, n_harm: int = 40) -> float:
 
 
 def steady_state_report(ds: xr.Dataset, params, t0: float, t1: float) -> dict:
-    """Figures of the balanced steady-state check of the control issue.
+    """Figures of the balanced steady-state check of the closed loop (docs/control.md 4.4).
 
     Parameters
     ----------
