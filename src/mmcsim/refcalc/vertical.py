@@ -619,8 +619,8 @@ def _factor(M, n, A, v, betas):
     whose magnitude is sigma_1 sigma_2 sigma_3 in both cases. ``betas`` is unused (kept so
     that the callers' scratch layout does not change).
 
-    The array forms (this, :func:`_solve_refined`, :func:`_smallest_sv`) are no longer on a
-    hot path: the kernel and the limiter hold the same values in scalars. They stay as the
+    The array forms (this, :func:`_solve_refined`, :func:`_smallest_sv`) are off the hot
+    path: the kernel and the limiter hold the same values in scalars. They stay as the
     composition that ``test_register_paths_are_the_array_kernels_bit_for_bit`` checks the
     register paths against, and for analysis; they call the same scalar helpers.
     """
