@@ -1,4 +1,4 @@
-"""The discrete-time controller of the paper (Fig. 2) and its blocks.
+"""The discrete-time controller of the paper (its Figure 2) and its blocks.
 
 - :mod:`mmcsim.control.controller` -- :class:`ControlConfig` and the compiled controller step;
 - :mod:`mmcsim.control.signals` -- what a controller outputs and records;
