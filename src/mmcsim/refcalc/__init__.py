@@ -48,8 +48,9 @@ from mmcsim.refcalc.vertical import METHOD_NAMES as _PAPER_METHOD_NAMES
 METHOD_NAMES = {**_PAPER_METHOD_NAMES, 5: METHOD5_NAME}
 
 # numba keys a cached kernel on its own file only, and Method 5's kernel freezes constants and
-# inlines helpers of other refcalc files: an edit of method5_zero_phase's threshold once left
-# the cached kernel running the old value in a refcalc-only script. The engine's guard runs
+# inlines helpers of other refcalc files: without a guard, an edit of method5_zero_phase's
+# threshold leaves the cached kernel running the old value in a refcalc-only script. The
+# engine's guard runs
 # only when the engine is imported, so the library guards itself too (its own stamp, beside
 # the refcalc caches).
 _invalidate_stale(method5_core)
