@@ -50,9 +50,8 @@ METHOD_NAMES = {**_PAPER_METHOD_NAMES, 5: METHOD5_NAME}
 # numba keys a cached kernel on its own file only, and Method 5's kernel freezes constants and
 # inlines helpers of other refcalc files: without a guard, an edit of method5_zero_phase's
 # threshold leaves the cached kernel running the old value in a refcalc-only script. The
-# engine's guard runs
-# only when the engine is imported, so the library guards itself too (its own stamp, beside
-# the refcalc caches).
+# engine's guard runs only when the engine is imported, so the library guards itself too (its
+# own stamp, beside the refcalc caches).
 _invalidate_stale(method5_core)
 
 __all__ = [
