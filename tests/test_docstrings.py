@@ -170,7 +170,8 @@ def _class_problems(cls: type) -> list[str]:
     # the constructor's parameters are documented in the class docstring (numpydoc); a class
     # whose __init__ is inherited from outside mmcsim and takes nothing needs only a docstring
     doc = cls.__doc__
-    if cls.__init__ is object.__init__ and cls.__new__ is object.__new__:
+    if (cls.__init__ is object.__init__ and cls.__new__ is object.__new__) or getattr(
+            cls, "_is_protocol", False):  # a typing.Protocol describes, it is not constructed
         return [] if doc and doc.strip() else ["no docstring"]
     if not (doc and doc.strip()):
         return ["no docstring"]
