@@ -112,6 +112,34 @@ def test_method_object_is_registered_under_its_path():
     assert mmcsim.scenario("ac_C", method=local).control.method == spec
 
 
+def test_state_matrix_in_a_reference_counted_kernel():
+    """state_matrix returns a new reference to the state's memory: a kernel compiled with
+    numba's reference counting (a user's default, and the probe's bounds-checked copy) must
+    not free the array once per view (it corrupted the heap: the process aborted)."""
+    code = textwrap.dedent("""
+        import numpy as np, numba
+        from mmcsim.methods import state_matrix
+        @numba.njit
+        def g(s):
+            acc = 0.0
+            for i in range(50):
+                acc += state_matrix(s, i % 5, 2, 2)[1, 1]
+            return acc
+        s = np.arange(12.0)
+        for _ in range(200):
+            assert g(s) == sum(float(i % 5 + 3) for i in range(50))
+            junk = [np.ones(64) for _ in range(50)]
+        @numba.njit
+        def h(n):
+            return np.ones(n).sum()
+        print(h(8))
+    """)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert r.returncode == 0 and r.stdout.strip() == "8.0", r.stderr[-2000:]
+
+
 # ------------------------------------------------------------------------ the closed loop
 def test_builtin_through_the_interface_equals_the_library(extpkg):
     """The external clip4 (the built-in kernel with other parameters) and the built-in

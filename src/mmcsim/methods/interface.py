@@ -54,6 +54,7 @@ from typing import Any
 import numba
 import numpy as np
 from numba import types
+from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
@@ -183,7 +184,10 @@ def state_matrix(typingctx, state, start, rows, cols):
         populate_array(out, data=builder.gep(ary.data, [start_]),
                        shape=[rows_, cols_], strides=[builder.mul(cols_, item), item],
                        itemsize=intp(8), meminfo=ary.meminfo, parent=ary.parent)
-        return out._getvalue()
+        # the view shares the array's memory: a new reference to it (a no-op without numba's
+        # reference counting, as in the built-in kernels; without it a kernel compiled with
+        # reference counting freed the array once per view)
+        return impl_ret_borrowed(context, builder, ret, out._getvalue())
 
     return ret(state, start, rows, cols), codegen
 
