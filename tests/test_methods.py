@@ -83,10 +83,11 @@ def _short(scenario="ac_C", **control):
 
 # ------------------------------------------------------------------------ specs and registry
 def test_specs_resolve_to_the_builtins():
-    assert [m.builtin for m in builtin_methods()] == [0, 1, 2, 3, 4, 5]
+    assert [m.builtin for m in builtin_methods()] == [0, 1, 2, 3, 4, 5, 6]
     assert resolve_method("4") is resolve_method(4)
     assert method_spec(" 5 ") == 5
-    for bad in (6, -1, True, 4.0, "six", "mod:", ":fn", "a b:c", None, [4]):
+    assert method_spec("6") == 6
+    for bad in (7, -1, True, 4.0, "six", "mod:", ":fn", "a b:c", None, [4]):
         with pytest.raises(ValueError, match="parameter 'method'"):
             method_spec(bad)
 

@@ -220,9 +220,10 @@ CONTROLLER_STATE = Record("controller state", [
 ], doc="state of the paper's controller (written by controller_step; the reference method's "
    "own state, input and output are records of mmcsim.methods)")
 
-#: The built-in AC additive current reference methods: the paper's 0-4 and the joint
-#: allocation 5 (:mod:`mmcsim.methods`; any other method is selected by its import path).
-METHODS = (0, 1, 2, 3, 4, 5)
+#: The built-in AC additive current reference methods: the paper's 0-4, the joint
+#: allocation 5 and the whole allocation 6 (:mod:`mmcsim.methods`; any other method is
+#: selected by its import path).
+METHODS = (0, 1, 2, 3, 4, 5, 6)
 
 
 @dataclass(frozen=True)
@@ -707,13 +708,16 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
         # arm is not in phase with its voltage demand, and the margin covers the remainder
         vs = meas.v_sum
         vmean_sum = (vs[0] + vs[1] + vs[2] + vs[3] + vs[4] + vs[5]) / 6.0
-        cs.U0max = udiff0_bound(U_dc, Ud_p, Ud_n, cp.U0_margin, vmean_sum)
+        # a method's zero-sequence U_z (applied since the last update) is part of every
+        # phase's differential voltage in both bounds
+        uz = m_out.U_z if cp.m_sets_uz == 1 else 0.0j
+        cs.U0max = udiff0_bound(U_dc, Ud_p, Ud_n, cp.U0_margin, vmean_sum, uz)
         # the allowed AC additive current of each phase (refcalc.limiter, docs/transients.md):
         # the headroom the grid current, the DC additive currents and U_diff^0DC leave
         hd = cs.lim_head
         if cp.lim_headroom == 1:
             arm_mean_energies(Et_f, Eab_f, Eac_f, Eul_f, cs.lim_Ebar)
-            ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.u0, cs.lim_Ebar, cp.lim_par, hd)
+            ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.u0, cs.lim_Ebar, cp.lim_par, hd, uz)
         else:
             for k in range(3):
                 hd[k] = cp.I_max
@@ -751,10 +755,12 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
     if cp.m_sets_idc == 1:
         for k in range(3):
             I_dc[k] = m_out.I_dc[k]
+    Uz = 0.0j
     if cp.m_sets_uz == 1:
-        uz = _SQ2 * (m_out.U_z * ej).real  # the same in every phase
+        Uz = m_out.U_z
+        uz_t = _SQ2 * (Uz * ej).real  # the same in every phase
         for k in range(3):
-            ud[k] += uz
+            ud[k] += uz_t
 
     # ---- 8. additive current control
     isum_ref = sig.i_sum_ref
@@ -822,6 +828,7 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
     sig.I_sum_pos_re, sig.I_sum_pos_im = Isum_p.real, Isum_p.imag
     sig.I_sum_neg_re, sig.I_sum_neg_im = Isum_n.real, Isum_n.imag
     sig.U0dc = u0
+    sig.U_z_re, sig.U_z_im = Uz.real, Uz.imag
     sig.U0dc_max = U0max
     sig.refcalc_limited = m_out.limited
     sig.refcalc_sigma_min = m_out.sigma_min

@@ -57,6 +57,8 @@ CONTROLLER_SIGNALS = Record("controller signals", [
     *_phasor("I_sum_pos", "A", "AC additive current reference, positive sequence", "I_sum+"),
     *_phasor("I_sum_neg", "A", "AC additive current reference, negative sequence", "I_sum-"),
     _c("U0dc", "V", "U_diff^0DC"),
+    *_phasor("U_z", "V", "zero-sequence differential voltage a reference method adds, "
+             "fundamental", "U_z"),
     _c("U0dc_max", "V", "U_diff^0DC bound"),
     _c("refcalc_limited", "1", "AC additive references limited (0/1)"),
     _c("refcalc_sigma_min", "V", "smallest singular value of the method matrix"),

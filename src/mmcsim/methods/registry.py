@@ -3,7 +3,7 @@
 A method is selected everywhere (``--method``, ``control.method`` in TOML, ``mmcsim.run(...,
 method=...)``, sweep axes, ``mmcsim score``) by a *spec*:
 
-- an integer 0..5 or its string ``"0"`` … ``"5"``: a built-in method;
+- an integer 0..6 or its string ``"0"`` … ``"6"``: a built-in method;
 - an import path ``"package.module:function"``: the object at that path (a
   :class:`~mmcsim.methods.interface.ReferenceMethod`, or a kernel function, which is then
   declared with the defaults of :func:`~mmcsim.methods.interface.reference_method`). The module
@@ -25,9 +25,11 @@ import re
 from mmcsim.methods.interface import ReferenceMethod, method_key, method_label, reference_method
 from mmcsim.methods.joint import JOINT_METHOD
 from mmcsim.methods.paper import PAPER_METHODS
+from mmcsim.methods.whole import WHOLE_METHOD
 
-#: The built-in methods by number: the paper's 0-4 and the joint allocation 5.
-BUILTIN = {m.builtin: m for m in (*PAPER_METHODS, JOINT_METHOD)}
+#: The built-in methods by number: the paper's 0-4, the joint allocation 5 and the whole
+#: allocation 6.
+BUILTIN = {m.builtin: m for m in (*PAPER_METHODS, JOINT_METHOD, WHOLE_METHOD)}
 #: Methods given as objects in this process, by import path.
 _REGISTERED: dict[str, ReferenceMethod] = {}
 
@@ -35,8 +37,8 @@ __all__ = ["BUILTIN", "builtin_methods", "method_key", "method_label", "method_s
            "resolve_method"]
 
 _PATH = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
-_ALLOWED = ("an integer 0-5 (0-4 the paper's methods, 5 the joint allocation) or an import "
-            "path 'package.module:function' of a reference method")
+_ALLOWED = ("an integer 0-6 (0-4 the paper's methods, 5 the joint allocation, 6 the whole "
+            "allocation) or an import path 'package.module:function' of a reference method")
 
 
 def _refuse(spec, why: str = "") -> ValueError:
@@ -48,7 +50,7 @@ def _refuse(spec, why: str = "") -> ValueError:
 
 
 def builtin_methods() -> tuple[ReferenceMethod, ...]:
-    """The built-in methods 0..5, in order.
+    """The built-in methods 0..6, in order.
 
     Returns
     -------

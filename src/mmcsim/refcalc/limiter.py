@@ -283,7 +283,7 @@ def _lin_err(vbar, C, S, Eb):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
+def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
     r"""Allowed RMS AC additive current per phase (scalar numba kernel, no allocation, no NaN).
 
     Parameters
@@ -305,6 +305,10 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
         constraint code per phase (:data:`BIND_NAMES`); ``out[6:9]`` the phase's smallest arm
         voltage headroom with no AC additive current (V, may be negative); ``out[9:12]`` its
         smallest arm energy headroom with no AC additive current (J, may be negative).
+    U_z : complex
+        Fundamental zero-sequence differential voltage (RMS phasor, same frame) added to every
+        phase's :math:`u_{diff}^*` (a method's, ``mmcsim.methods``): each phase's differential
+        voltage :math:`U_d` below is :math:`U_d^k + U_z`. Default 0.
 
     Notes
     -----
@@ -357,8 +361,11 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out):
     # with an energy reference the top constraint's vbar is the same for all six arms
     Eb_ref = 0.5 * C * vref * vref
     inv_wcv_ref = 1.0 / (w * C * vref) if vref > 0.0 else 0.0
+    U_z = _sc(U_z)
     for k in range(3):
         Ud = phase_phasor(Ud_p, Ud_n, k)
+        if U_z != 0.0:
+            Ud = Ud + U_z  # the zero-sequence voltage shifts every phase's (one mechanism)
         Is = phase_phasor(Is_p, Is_n, k)
         idc = _sf(I_dc[k])
         aIs = _mag(Is)

@@ -1099,7 +1099,7 @@ def method5_core(
         Scratch (1-D).
     """
     _method5_impl(Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale,
-                  out, mat, work, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                  out, mat, work, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0j)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -1128,15 +1128,43 @@ def method5_core_prox(
         Proximal weight in scaled units (NaN or < 0 acts as 0, clipped to 1e6).
     """
     _method5_impl(Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale,
-                  out, mat, work, rho, x_prev[0], x_prev[1], x_prev[2], x_prev[3], x_prev[4])
+                  out, mat, work, rho, x_prev[0], x_prev[1], x_prev[2], x_prev[3], x_prev[4], 0j)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def method5_core_prox_zero(
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale, out, mat,
+    work, x_prev, rho, U_zero,
+):
+    r""":func:`method5_core_prox` with a zero-sequence differential voltage in the model.
+
+    A fundamental zero-sequence differential voltage :math:`U^0` (the same phasor in every
+    phase) adds :math:`-2\,\mathrm{Re}(U^0\,\overline{I_{sum}^k})` to phase k's vertical power
+    (the identity of ``docs/theory.md`` §2 with :math:`U_{diff}^k + U^0`), so the effective
+    voltages become :math:`E^k + U^0`; the problem, the limits and the solvers are otherwise
+    those of :func:`method5_core_prox`. With ``U_zero = 0`` it is that kernel to the last bit.
+    Method 6 (:mod:`mmcsim.methods.whole`) calls it with the zero-sequence voltage it applies.
+
+    Parameters
+    ----------
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale, out, mat, work
+        As in :func:`method5_core`.
+    x_prev, rho
+        As in :func:`method5_core_prox`.
+    U_zero : complex
+        Zero-sequence differential voltage (RMS phasor, same frame; non-finite acts as 0).
+    """
+    _method5_impl(Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale,
+                  out, mat, work, rho, x_prev[0], x_prev[1], x_prev[2], x_prev[3], x_prev[4],
+                  U_zero)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _method5_impl(
     Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, I_max, U0max, scale, out, mat,
-    work, rho, xp0, xp1, xp2, xp3, xp4,
+    work, rho, xp0, xp1, xp2, xp3, xp4, U_zero,
 ):
-    """Body of :func:`method5_core` and :func:`method5_core_prox` (``rho`` = 0: no centre)."""
+    """Body of the Method 5 kernels (``rho`` = 0: no centre; ``U_zero`` = 0: none)."""
     for i in range(OUT5_SIZE):
         out[i] = 0.0
     out[O5_STATUS] = STATUS_TRIVIAL
@@ -1173,6 +1201,14 @@ def _method5_impl(
     # ---- effective voltages from the Method-4 model on unit currents (I_sum+ = 1 and j):
     # P^k = -2 Re(E^k conj I^k) - 2 U0 I_dc^k, so -2 E^k = e^{j alpha_k} (P(1) + j P(j)).
     _unit_current_powers(4, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, wk, 0, wk, 3)
+    U_zero = _sc(U_zero)
+    if U_zero != 0.0:
+        # a zero-sequence voltage adds its identity term to the unit-current powers of every
+        # phase: -2 Re(U0 conj(e^{j alpha_k})) and -2 Re(U0 conj(j e^{j alpha_k}))
+        for k in range(3):
+            e = _EA[k]
+            wk[k] += vertical_power_phase(U_zero, 0.0j, e, 0.0j, 0.0, 0.0)
+            wk[3 + k] += vertical_power_phase(U_zero, 0.0j, 1.0j * e, 0.0j, 0.0, 0.0)
     p1a = wk[0]
     p1b = wk[1]
     p1c = wk[2]

@@ -28,7 +28,7 @@ import math
 from numba import njit
 
 from mmcsim.refcalc.sequences import phase_phasor
-from mmcsim.refcalc.vertical import _mag
+from mmcsim.refcalc.vertical import _mag, _sc
 
 #: Paper gains of the U_diff^0DC PI: k_p (dimensionless, V/V) and k_i (1/s).
 KP_PAPER = 0.25
@@ -75,14 +75,15 @@ def udiff0_estimate(P, I_dc, I_dc_min):
 
 
 @njit(cache=True, _nrt=False)
-def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
+def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum, U_z=0j):
     r"""Saturation bound :math:`U_0^{max}` keeping half-bridge arm references realisable.
 
     Realisable means within :math:`[0, v_{C\Sigma}]`.
 
     The arm references are :math:`u_{u,l} = U_{sum}^{DC}/2 \mp U_{diff}^{0DC} \mp u_{diff}
     (+ u_{sum}^{AC}/2)`. With :math:`\hat u = \max_k \sqrt2 |U_{diff}^k|` (peak AC differential
-    voltage), :math:`u \ge 0` needs :math:`|U_{diff}^{0DC}| \le U_{sum}^{DC}/2 - \hat u` and
+    voltage of the phases, each with the zero-sequence :math:`U_z` a method adds to
+    :math:`u_{diff}^*`), :math:`u \ge 0` needs :math:`|U_{diff}^{0DC}| \le U_{sum}^{DC}/2 - \hat u` and
     :math:`u \le v_{C\Sigma}` needs
     :math:`|U_{diff}^{0DC}| \le v_{C\Sigma} - U_{sum}^{DC}/2 - \hat u`.
     The small AC additive voltage and the NLC quantisation are left to ``margin``:
@@ -103,6 +104,9 @@ def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
         Safety margin (same unit).
     v_csum : float
         Sum of the arm's capacitor voltages; ``<= 0`` means ``U_sum_dc``.
+    U_z : complex
+        Fundamental zero-sequence differential voltage (RMS phasor, same frame) added to every
+        phase's :math:`u_{diff}^*` (a method's, ``mmcsim.methods``); default 0.
 
     Returns
     -------
@@ -111,8 +115,12 @@ def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum):
     """
     vc = U_sum_dc if v_csum <= 0.0 else v_csum
     pk = 0.0
+    U_z = _sc(U_z)
     for k in range(3):
-        a = _SQRT2 * _mag(phase_phasor(Ud_p, Ud_n, k))
+        Ud = phase_phasor(Ud_p, Ud_n, k)
+        if U_z != 0.0:
+            Ud = Ud + U_z
+        a = _SQRT2 * _mag(Ud)
         if a > pk:
             pk = a
     head = min(0.5 * U_sum_dc, vc - 0.5 * U_sum_dc)

@@ -124,6 +124,38 @@ def vertical_power_phase(U_diff, U_sum, I_sum, I_s, U0dc, I_sum_dc):
     )
 
 
+@njit(cache=True, error_model="numpy", _nrt=False)
+def leg_power_phase(U_diff, U_sum, I_sum, I_s, U_sum_dc, I_sum_dc):
+    r"""Power into one leg (both arms) from its phasors, the companion of the identity.
+
+    With the definitions of ``docs/theory.md`` §1, :math:`u_u i_u + u_l i_l =
+    u_{sum} i_{sum} - u_{diff} i_s` exactly; its period average (AC times DC products vanish,
+    and :math:`i_s` carries no DC) is what this returns. :math:`U_{diff}^{0DC}` moves no leg
+    power (it multiplies :math:`i_s`).
+
+    Parameters
+    ----------
+    U_diff, U_sum, I_sum, I_s : complex
+        AC RMS phasors of the phase's differential voltage, additive voltage, additive current
+        and grid current.
+    U_sum_dc : float
+        DC additive voltage :math:`U_{sum}^{DC}` (about :math:`U_{dc}`).
+    I_sum_dc : float
+        DC additive current of the phase :math:`I_{sum}^{kDC}`.
+
+    Returns
+    -------
+    float
+        :math:`\mathrm{Re}(U_{sum}\bar I_{sum}) + U_{sum}^{DC} I_{sum}^{kDC}
+        - \mathrm{Re}(U_{diff}\bar I_s)`, the period average of :math:`p_u + p_l`.
+    """
+    return (
+        (U_sum.real * I_sum.real + U_sum.imag * I_sum.imag)
+        + U_sum_dc * I_sum_dc
+        - (U_diff.real * I_s.real + U_diff.imag * I_s.imag)
+    )
+
+
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n):
     """The phasors (positive, negative sequence) of the voltage a method's model uses.
