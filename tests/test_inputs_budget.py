@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +20,24 @@ def result(tmp_path_factory):
     return out / "result.nc"
 
 
+def _no_work(*a, **k):
+    raise AssertionError("the work started: a refusal must come before any simulation or "
+                         "export")
+
+
 def _quick_refusal(argv, capsys, *needles):
-    t0 = time.perf_counter()
-    rc = cli.main(argv)
+    """Run a command that must be refused before any work: no simulation, no export stream.
+
+    "Quick" is checked by what runs, not by the wall clock (a loaded machine is slow, a
+    refusal that starts the simulation is wrong at any speed).
+    """
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("mmcsim.studies.scenario.simulate", _no_work)
+        mp.setattr("mmcsim.io.comtrade.resampled_chunks", _no_work)
+        mp.setattr("mmcsim.io.csv.resampled_chunks", _no_work)
+        rc = cli.main(argv)
     err = capsys.readouterr().err.strip()
     assert rc == 2, err
-    assert time.perf_counter() - t0 < 30
     assert "\n" not in err and "Traceback" not in err
     for n in needles:
         assert n in err, (n, err)
@@ -80,7 +91,10 @@ def test_the_estimate_follows_the_engine_layout(result):
     t_sub = budget.run_seconds(3.0, 20e-6, "submodule", 433)
     assert t_avg == pytest.approx(3.0 / budget.COST["averaged"]["realtime"])
     assert t_sub == pytest.approx(3.0 / budget.COST["submodule"]["realtime"])
-    assert budget.run_seconds(3.0, 20e-6, "submodule", 866) > 1.8 * t_sub
+    # the cost against N follows the measured one (docs/benchmarks.md: 0.772 us per step at
+    # N = 433, 1.327 us at N = 1000)
+    assert budget.run_seconds(3.0, 20e-6, "submodule", 1000) / t_sub == pytest.approx(
+        1.327 / 0.772, rel=0.06)
 
 
 def test_submodule_state_counts_for_a_huge_N():

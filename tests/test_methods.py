@@ -113,34 +113,6 @@ def test_method_object_is_registered_under_its_path():
     assert mmcsim.scenario("ac_C", method=local).control.method == spec
 
 
-def test_state_matrix_in_a_reference_counted_kernel():
-    """state_matrix returns a new reference to the state's memory: a kernel compiled with
-    numba's reference counting (a user's default, and the probe's bounds-checked copy) must
-    not free the array once per view (it corrupted the heap: the process aborted)."""
-    code = textwrap.dedent("""
-        import numpy as np, numba
-        from mmcsim.methods import state_matrix
-        @numba.njit
-        def g(s):
-            acc = 0.0
-            for i in range(50):
-                acc += state_matrix(s, i % 5, 2, 2)[1, 1]
-            return acc
-        s = np.arange(12.0)
-        for _ in range(200):
-            assert g(s) == sum(float(i % 5 + 3) for i in range(50))
-            junk = [np.ones(64) for _ in range(50)]
-        @numba.njit
-        def h(n):
-            return np.ones(n).sum()
-        print(h(8))
-    """)
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                       timeout=600)
-    assert r.returncode == 0 and r.stdout.strip() == "8.0", r.stderr[-2000:]
-
-
 # ------------------------------------------------------------------------ the closed loop
 def test_builtin_through_the_interface_equals_the_library(extpkg):
     """The external clip4 (the built-in kernel with other parameters) and the built-in
@@ -271,3 +243,36 @@ def test_external_package_on_the_command_line(tmp_path):
              env)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "has no attribute 'nope'" in r.stderr and not (tmp_path / "c").exists()
+
+
+def test_state_matrix_is_the_reshaped_view():
+    from numba import njit
+
+    from mmcsim.methods import state_matrix
+
+    @njit
+    def both(state):
+        a = state_matrix(state, 3, 4, 5)
+        b = state[3:23].reshape((4, 5))
+        a[1, 2] = -1.0  # a view: writes reach the state
+        return a.copy(), b.copy()
+
+    @njit
+    def many(state, n):
+        # with reference counting on (numba's default), each view holds and drops a
+        # reference to the state: a view that dropped one it did not hold freed the state
+        t = 0.0
+        for _ in range(n):
+            v = state_matrix(state, 0, 2, 2)
+            v[0, 0] += 1.0
+            t += v[1, 1]
+        return t
+
+    state = np.arange(30.0)
+    a, b = both(state)
+    np.testing.assert_array_equal(a, b)
+    assert state[3 + 5 + 2] == -1.0 and a.shape == (4, 5)
+    s2 = np.zeros(8)
+    many(s2, 10000)
+    junk = [np.ones(8) for _ in range(1000)]  # would reuse a freed block
+    assert s2[0] == 10000.0 and all(j.sum() == 8.0 for j in junk)

@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from mmcsim._text import shown
 from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, add_allow_large
 
 NAME = "reproduce"
@@ -99,13 +100,13 @@ def main(args: argparse.Namespace) -> int:
         try:
             methods.append(method_spec(x.strip()))
         except ValueError as exc:
-            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: give "
+            raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed: give "
                              f"a comma-separated list of 0-5 and import paths ({exc})") \
                 from None
     scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
     for x in scen or []:
         if x not in PAPER_SCENARIOS:
-            raise ValueError(f"parameter '--scenarios' contains {x!r}: allowed are "
+            raise ValueError(f"parameter '--scenarios' contains {shown(x)}: allowed are "
                              f"{', '.join(PAPER_SCENARIOS)}")
     check_run_options(args)
     overrides = parse_set_overrides(args.set)
@@ -150,7 +151,7 @@ def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides
     if str(args.methods).replace(" ", "") != "0,1,2,3,4,5":
         given = tuple(methods_given)
         if not set(methods).issubset(given):
-            raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed with "
+            raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed with "
                              "--robustness: the study judges the paper's claims on Methods "
                              "0-4, so it needs 0,1,2,3,4 (other methods are extra cells)")
         methods = methods + tuple(m for m in given if m not in methods)

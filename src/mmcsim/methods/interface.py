@@ -184,10 +184,9 @@ def state_matrix(typingctx, state, start, rows, cols):
         populate_array(out, data=builder.gep(ary.data, [start_]),
                        shape=[rows_, cols_], strides=[builder.mul(cols_, item), item],
                        itemsize=intp(8), meminfo=ary.meminfo, parent=ary.parent)
-        # the view shares the array's memory: a new reference to it (a no-op without numba's
-        # reference counting, as in the built-in kernels; without it a kernel compiled with
-        # reference counting freed the array once per view)
-        return impl_ret_borrowed(context, builder, ret, out._getvalue())
+        # a view shares the state's memory: with reference counting on (a kernel compiled
+        # with numba's defaults) it holds a reference, as numba's own views do
+        return impl_ret_borrowed(context, builder, sig.return_type, out._getvalue())
 
     return ret(state, start, rows, cols), codegen
 

@@ -15,11 +15,13 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from mmcsim import __version__
+from mmcsim._text import shown
 from mmcsim.control.interface import Controller
 from mmcsim.control.signals import TRIP_CAUSES
+from mmcsim.io.budget import Estimate, check
 from mmcsim.methods.compiled import describe_record, method_at, nonfinite_outputs
 from mmcsim.plant.arms import MODELS
-from mmcsim.plant.model import Plant, build_plant
+from mmcsim.plant.model import Plant, build_plant, is_submodule, submodule_recording
 from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.records import set_fields
@@ -37,7 +39,15 @@ from mmcsim.sim.signals import RECORD_ROW
 
 def _check(cond: bool, name: str, value, allowed: str) -> None:
     if not cond:
-        raise ValueError(f"parameter {name!r} = {value!r} is not allowed: must be {allowed}")
+        raise ValueError(f"parameter {shown(name)} = {shown(value)} is not allowed: must be "
+                         f"{allowed}")
+
+
+#: Most plant steps of any interval of a run (``t_end``, ``T_s``, ``rec_dt``, the balancing
+#: period, each divided by ``dt``): the engine's time ``n * dt`` is exact in a float below
+#: 2**53 steps. (The resource limits, :mod:`mmcsim.studies.budget`, refuse far shorter runs
+#: unless lifted.)
+MAX_STEPS = 2**53
 
 
 @dataclass(frozen=True)
@@ -88,6 +98,15 @@ class SimConfig:
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v,
                    "a finite number > 0 (s)")
         _check(self.dt <= 200e-6, "dt", self.dt, "<= 200e-6 s")
+        for name in ("T_s", "t_end", "rec_dt", "balancing_period"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   and v > 0, name, v, "a finite number > 0 (s)")
+            _check(v / self.dt <= MAX_STEPS, name, v,
+                   f"at most {MAX_STEPS:.3g} steps of dt = {self.dt} s (the engine's time "
+                   "n * dt stays exact below 2**53 steps)")
         for name in ("T_s", "rec_dt"):
             r = getattr(self, name) / self.dt
             _check(abs(r - round(r)) < 1e-6 and round(r) >= 1, name, getattr(self, name),
@@ -124,6 +143,10 @@ class RunOutput:
         Wall-clock duration of the compiled loop, s.
     attrs : dict
         Provenance: version, parameters, engine configuration, extremes.
+    submodules : ndarray or None
+        The per-submodule recording, shape (rows, 6, N), records of
+        :data:`mmcsim.plant.signals.SUBMODULE_SIGNALS` at the rows of ``rec``; None unless
+        the run asked for it (``record_submodules``).
     """
 
     rec: np.ndarray
@@ -135,6 +158,7 @@ class RunOutput:
     last_state: np.ndarray
     wall_time: float
     attrs: dict = field(default_factory=dict)
+    submodules: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -155,6 +179,7 @@ def run_engine(
     attrs: dict | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> RunOutput:
     """Run the compiled loop.
 
@@ -180,6 +205,10 @@ def run_engine(
         Raise :class:`SimulationError` when the state leaves its bounds.
     progress : callable, optional
         ``progress(t_done, t_end)`` is called after each of about 50 chunks of the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage at every recorded row
+        (per-submodule model only; 16 bytes per submodule and row, refused above the memory
+        limit of :data:`mmcsim.io.budget.LIMITS` before the run).
 
     Returns
     -------
@@ -189,6 +218,14 @@ def run_engine(
     if plant is None:
         plant = build_plant(params, cfg.model, cfg.sorting, ss=steady_state(params, op))
     lc, ls, rec = loop_records(params, cfg)
+    if record_submodules:
+        _check(is_submodule(plant), "record_submodules", record_submodules,
+               "False for the arm-averaged model (it has no submodules)")
+        n_sub = rec.shape[0] * 6 * params.N
+        check(Estimate("the per-submodule recording", memory_bytes=16.0 * n_sub,
+                       hint="raise sim.rec_dt, shorten sim.t_end or lower params.N"),
+              lift="call it with a smaller run")
+        plant = plant._replace(sub=submodule_recording(rec.shape[0], params.N))
     n_steps = int(lc[0]["n_steps"])
     ctrl_every = int(lc[0]["ctrl_every"])
     sched = np.ascontiguousarray(grid_schedule, dtype=np.float64)
@@ -229,6 +266,7 @@ def run_engine(
                                                               complex(op.U_g).imag]},
             **(attrs or {}),
         },
+        submodules=plant.sub[: int(lsr["ir"])] if record_submodules else None,
     )
     if code == BOUND_VIOLATED:
         msg = (f"run stopped at t = {last[0]:.6f} s: state outside numerical/physical bounds; "

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, replace
 from typing import Any
 
+from mmcsim._text import shown
 from mmcsim.control.controller import ControlConfig
 from mmcsim.control.interface import paper_controller
 from mmcsim.faults.schedule import GridSchedule
@@ -28,6 +29,7 @@ def simulate(
     config: Mapping[str, Any] | None = None,
     raise_on_bound: bool = True,
     progress=None,
+    record_submodules: bool = False,
 ) -> Result:
     """Run one closed-loop simulation from the steady state of the operating point.
 
@@ -53,6 +55,10 @@ def simulate(
         result records it in its status).
     progress : callable, optional
         ``progress(t_done, t_end)``, called about 50 times during the run.
+    record_submodules : bool
+        Also record every submodule's insertion and capacitor voltage (variables ``inserted``
+        and ``v_sm``, dimensions time, arm, submodule; per-submodule model only,
+        :func:`mmcsim.sim.engine.run_engine`).
 
     Returns
     -------
@@ -65,15 +71,16 @@ def simulate(
     sim = sim or SimConfig(T_s=control.T_s)
     if abs(sim.T_s - control.T_s) > 1e-12:
         raise ValueError(
-            f"parameter 'T_s' = {sim.T_s!r} of SimConfig differs from ControlConfig.T_s = "
-            f"{control.T_s!r}: they must be equal"
+            f"parameter 'T_s' = {shown(sim.T_s)} of SimConfig differs from ControlConfig.T_s = "
+            f"{shown(control.T_s)}: they must be equal"
         )
     grid = grid or GridSchedule((), u_base_phase=params.U_base)
     ss = steady_state(params, op)
     ctrl = paper_controller(params, op, control, ss, grid.frt_table(), sim.delay_samples)
     plant = build_plant(params, sim.model, sim.sorting, ss=ss)
     out = run_engine(params, sim, grid.voltage_table(), ctrl, op=op, plant=plant,
-                     raise_on_bound=raise_on_bound, progress=progress)
+                     raise_on_bound=raise_on_bound, progress=progress,
+                     record_submodules=record_submodules)
     resolved = {
         "params": params.to_dict(),
         "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},

@@ -34,8 +34,8 @@ from mmcsim.faults import BollenSag, internal_singular
 from mmcsim.io.dataset import method_title
 from mmcsim.methods import method_key, resolve_method
 from mmcsim.refcalc.conditioning import controller_current
+from mmcsim.sweep.runner import OUTCOMES
 
-OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
 _OUT_COLORS = {"survives": "#4daf4a", "drifts": "#ffbf00", "blow-up": "#984ea3",
                "error": "#bdbdbd"}
 RCOND_FLOOR = 1e-8
@@ -208,13 +208,6 @@ def _outline_polar(ax, grid, angles, ratios, **kw) -> None:
     gg = np.concatenate([g, g[:, :1]], axis=1)
     TC, RC = np.meshgrid(tc, np.array(ratios))
     ax.contour(TC, RC, gg, levels=[0.5], colors="black", **kw)
-
-
-def _study_info(out_dir: Path) -> dict:
-    p = out_dir / "study.json"
-    if not p.exists():
-        raise FileNotFoundError(f"{p} not found: is {out_dir} the output folder of a sweep?")
-    return json.loads(p.read_text())
 
 
 def _base_value(base: dict, key: str) -> Any:
@@ -591,19 +584,29 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
     list of Path
         The figures, then ``map_summary.csv`` (outcome counts per method and slice; with the
         bound also the survivable points and each method's share of them).
+
+    Raises
+    ------
+    ValueError
+        A damaged folder (:func:`mmcsim.sweep.runner.check_sweep_folder`: every row of the
+        table is checked against the study's grid) or a table without a finished run.
     """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from mmcsim.sweep.runner import format_value, load_results
+    from mmcsim.sweep.runner import check_sweep_folder, format_value, load_results
 
     out_dir = Path(out_dir)
     fig_dir = Path(fig_dir) if fig_dir is not None else out_dir
     if bound not in ("auto", "yes", "no"):
         raise ValueError(f"parameter 'bound' = {bound!r} is not allowed: must be 'auto', "
                          "'yes' or 'no'")
-    info = _study_info(out_dir)
-    df = normalise_methods(load_results(out_dir))
+    info, table = check_sweep_folder(out_dir)
+    df = load_results(table)
+    if df.empty:
+        raise ValueError(f"{table}: no finished run yet (the table has only its header): "
+                         "nothing to map; run or resume the sweep first")
+    df = normalise_methods(df)
     bdf = None
     if bound != "no":
         from mmcsim.sweep.bound import bound_rows
