@@ -67,7 +67,7 @@ import numpy as np
 from numba import njit
 
 from mmcsim.methods.interface import ReferenceMethod, state_matrix
-from mmcsim.methods.joint import P_UND_FLOOR_PU, P_UND_REL, joint_params
+from mmcsim.methods.joint import joint_params
 from mmcsim.refcalc.method5 import (
     O5_LIMITED,
     O5_U0,
@@ -113,7 +113,8 @@ PAR_RHOZ = SCALE5_SIZE + 6
 PAR_SIZE = SCALE5_SIZE + 7
 #: ``state`` layout (scratch, nothing is carried between updates): step 1's output, its
 #: matrix and work vector, the proximal centre (5), the DC currents (3), powers (3), DC shifts
-#: (3), the unit-U_z shifts (6), the disks (4 x 3), the requests (3), step 2's rows G (3 x 2).
+#: (3), the unit-U_z shifts (6), the disks (4 x 3), the requests (3), step 2's rows G (3 x 2)
+#: and the most Newton steps of one of step 2's trust-region solves (for tests).
 _OUT, _MAT = 0, OUT5_SIZE
 _WORK = _MAT + 9
 _XP = _WORK + WORK5_SIZE
@@ -125,7 +126,8 @@ _DSK = _DZ + 6
 N_DISK = 4
 _PR = _DSK + 3 * N_DISK
 _G = _PR + 3
-STATE_SIZE = _G + 6
+_ITZ = _G + 6
+STATE_SIZE = _ITZ + 1
 
 _SQ2 = math.sqrt(2.0)
 
@@ -253,16 +255,18 @@ def qp_disks(h00, h01, h11, g0, g1, dsk, n, x0, y0):
 
     Returns
     -------
-    (x, y, active) : (float, float, int)
-        The minimiser and the number of disks active at it (0: the unconstrained minimiser).
+    (x, y, active, iterations) : (float, float, int, int)
+        The minimiser, the number of disks active at it (0: the unconstrained minimiser) and
+        the most Newton steps one trust-region solve took (each is at most
+        :data:`~mmcsim.refcalc.method5_zero_phase.MAX_SECULAR`).
     """
     if not h00 > 0.0:
-        return x0, y0, 0
+        return x0, y0, 0, 0
     r00 = math.sqrt(h00)
     r01 = h01 / r00
     t = h11 - r01 * r01
     if not t > 0.0:
-        return x0, y0, 0
+        return x0, y0, 0, 0
     r11 = math.sqrt(t)
     # unconstrained: R^T R z = g
     v0 = g0 / r00
@@ -270,8 +274,9 @@ def qp_disks(h00, h01, h11, g0, g1, dsk, n, x0, y0):
     zy = v1 / r11
     zx = (v0 - r01 * zy) / r00
     if _inside(zx, zy, dsk, n):
-        return zx, zy, 0
+        return zx, zy, 0, 0
     best = math.inf
+    itmax = 0
     bx = x0
     by = y0
     nact = 0
@@ -284,7 +289,9 @@ def qp_disks(h00, h01, h11, g0, g1, dsk, n, x0, y0):
         hy = g1 - (h01 * cx + h11 * cy)
         v0 = hx / r00
         v1 = (hy - r01 * v0) / r11
-        w0, w1, _it = trust_region_2x2(r00, r01, r11, v0, v1, r)
+        w0, w1, it = trust_region_2x2(r00, r01, r11, v0, v1, r)
+        if it > itmax:
+            itmax = it
         px = cx + w0
         py = cy + w1
         if _inside(px, py, dsk, n):
@@ -295,7 +302,7 @@ def qp_disks(h00, h01, h11, g0, g1, dsk, n, x0, y0):
                 by = py
                 nact = 1
     if nact == 1:
-        return bx, by, 1
+        return bx, by, 1, itmax
     for i in range(n):
         for j in range(i + 1, n):
             ax = dsk[3 * i]
@@ -324,7 +331,7 @@ def qp_disks(h00, h01, h11, g0, g1, dsk, n, x0, y0):
                         bx = px
                         by = py
                         nact = 2
-    return bx, by, nact
+    return bx, by, nact, itmax
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -363,7 +370,8 @@ def zero_sequence_step(Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n, Z_arm, P_ref, I
     -------
     (U_z, active) : (complex, int)
         The new U_z (V) and the number of active disks; the rows of :math:`G` (scaled) are
-        left in ``wk[_G:_G + 6]`` for the conditioning diagnostic.
+        left in ``wk[_G:_G + 6]`` for the conditioning diagnostic, the most Newton steps of
+        a trust-region solve in ``wk[_ITZ]``.
     """
     s_ref = par[PAR_SCALE + 2]
     eps = par[PAR_SCALE + 3]
@@ -416,8 +424,9 @@ def zero_sequence_step(Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n, Z_arm, P_ref, I
     gam = _radial_fraction(zpx, zpy, dsk, N_DISK)
     zpx *= gam
     zpy *= gam
-    zx, zy, nact = qp_disks(h00 + mu, h01, h11 + mu, g0 + rho * zpx, g1 + rho * zpy, dsk,
-                            N_DISK, zpx, zpy)
+    zx, zy, nact, its = qp_disks(h00 + mu, h01, h11 + mu, g0 + rho * zpx, g1 + rho * zpy, dsk,
+                                 N_DISK, zpx, zpy)
+    wk[_ITZ] = its
     Uz = complex(zx * zr, zy * zr)
     if not (abs(Uz.real) < CLIP and abs(Uz.imag) < CLIP):
         Uz = Uz_prev
@@ -587,8 +596,10 @@ def whole_rows(inputs, par, state, outputs):
 
 
 def whole_params(ctx) -> np.ndarray:
-    r"""Method 6's constants for a run: Method 5's scales, proximal weight and hold rule, its
-    own :math:`\varepsilon`, the scale and cap of U_z and the U_diff^0DC bound's margin.
+    r"""Method 6's constants for a run.
+
+    Method 5's scales, proximal weight and hold rule, its own :math:`\varepsilon`, the scale
+    and cap of U_z, the U_diff^0DC bound's margin and U_z's proximal weight.
 
     :math:`\varepsilon` (a priori): with a request that does not need an unknown, the
     proximal step shrinks it by :math:`\rho/(\rho + \varepsilon)` per update, a time constant
@@ -599,6 +610,13 @@ def whole_params(ctx) -> np.ndarray:
     is 0.072 at the rated DC current, U_z's 0.09 per rated AC additive current. Without it
     (Method 5's 1e-12) an unknown the request does not need keeps its value indefinitely
     (the proximal term holds it), U_z included.
+
+    U_z's proximal weight is Method 5's :math:`\rho` (one weight on every scaled unknown, and
+    the same return time :math:`1/k_p` for U_z as for the others). Near a ring the currents
+    and U_z start from zero together (a saddle of the bilinear model: each has no authority
+    without the other), and the weight sets how fast the alternating step leaves it: measured
+    on the 1.0825 ring from a zero start with a request in the lost direction
+    (``tests/test_method6.py``), about 60 updates with :math:`\rho`.
 
     Parameters
     ----------
@@ -618,12 +636,7 @@ def whole_params(ctx) -> np.ndarray:
     p = ctx.plant
     margin = ctx.control.U0_margin * p.U_dc / 2.0
     zr = U_Z_REF_FRAC * u_ref
-    # U_z's proximal weight: its direction at the rated AC additive current (authority
-    # sigma_z = 2 I_ref U_zr / S_ref, scaled) follows within one fundamental period
-    sig_z = 2.0 * float(base[PAR_SCALE]) * zr / float(base[PAR_SCALE + 2])
-    t_1 = 2.0 * math.pi / p.omega
-    rho_z = sig_z * sig_z * t_1 / ctx.T if rho > 0.0 else 0.0
-    return np.concatenate((base, [zr, U_Z_CAP_FRAC * u_ref, margin, rho_z]))
+    return np.concatenate((base, [zr, U_Z_CAP_FRAC * u_ref, margin, rho]))
 
 
 #: Method 6, one registered reference method.

@@ -83,7 +83,8 @@ def udiff0_bound(U_sum_dc, Ud_p, Ud_n, margin, v_csum, U_z=0j):
     The arm references are :math:`u_{u,l} = U_{sum}^{DC}/2 \mp U_{diff}^{0DC} \mp u_{diff}
     (+ u_{sum}^{AC}/2)`. With :math:`\hat u = \max_k \sqrt2 |U_{diff}^k|` (peak AC differential
     voltage of the phases, each with the zero-sequence :math:`U_z` a method adds to
-    :math:`u_{diff}^*`), :math:`u \ge 0` needs :math:`|U_{diff}^{0DC}| \le U_{sum}^{DC}/2 - \hat u` and
+    :math:`u_{diff}^*`), :math:`u \ge 0` needs
+    :math:`|U_{diff}^{0DC}| \le U_{sum}^{DC}/2 - \hat u` and
     :math:`u \le v_{C\Sigma}` needs
     :math:`|U_{diff}^{0DC}| \le v_{C\Sigma} - U_{sum}^{DC}/2 - \hat u`.
     The small AC additive voltage and the NLC quantisation are left to ``margin``:
