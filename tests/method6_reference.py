@@ -100,19 +100,29 @@ def step1_reference(r, par, Uz, centre, mu_rho):
     for k in range(3):
         e = A[k]
         L = np.array([[e.real, -e.imag, e.real, e.imag], [e.imag, e.real, -e.imag, e.real]])
-        cons.append(cp.norm(L @ x[:4]) <= r["I_max"][k] / i_ref)
+        lim = r["I_max"][k] / i_ref
+        # a phase allowed no current: an equality (a degenerate cone stalls the solver)
+        cons.append(L @ x[:4] == 0 if lim <= 0 else cp.norm(L @ x[:4]) <= lim)
     cons.append(cp.abs(x[4]) <= r["U0_max"] / u_ref)
+    # normalised objective (the solver's tolerances are absolute)
+    sc = max(float(f(c)), float(f(np.zeros(5))), 1e-30)
     obj = (0.5 * cp.sum_squares(Amat @ x - b) + 0.5 * eps * cp.sum_squares(x)
-           + 0.5 * rho * cp.sum_squares(x - c))
+           + 0.5 * rho * cp.sum_squares(x - c)) / sc
     cp.Problem(cp.Minimize(obj), cons).solve(solver="CLARABEL")
     xs = np.array(x.value)
-    # made feasible (Clarabel's tolerance): scaled into each disk, U0 clipped
+    # made feasible (Clarabel's tolerance): a phase allowed no current projected out exactly,
+    # then the currents scaled into each disk, U0 clipped
+    for k in range(3):
+        if r["I_max"][k] <= 0:
+            e = A[k]
+            L = np.array([[e.real, -e.imag, e.real, e.imag], [e.imag, e.real, -e.imag, e.real]])
+            xs[:4] -= np.linalg.pinv(L) @ (L @ xs[:4])
     g = 1.0
     for k in range(3):
         e = A[k]
         n = abs(complex(xs[0], xs[1]) * e + complex(xs[2], xs[3]) * e.conjugate())
         lim = r["I_max"][k] / i_ref
-        if n > lim:
+        if n > lim and lim > 0:
             g = min(g, lim / n)
     xs[:4] *= g
     u = r["U0_max"] / u_ref
@@ -130,12 +140,7 @@ def step2_reference(r, par, Ip, In, U0, centre):
     G = np.array([(powers(r, Ip, In, U0, zr) - base), (powers(r, Ip, In, U0, 1j * zr) - base)]).T
     G /= s_ref
     e = (np.asarray(r["P_ul"], float) - base) / s_ref
-    Rh = arm_head(r, par, U0)
-    disks = []
-    for k in range(3):
-        V = phase(complex(r["Ud_p"]), complex(r["Ud_n"]), k) + complex(r["Ud_0"])
-        disks.append((-V.real / zr, -V.imag / zr, max(Rh, abs(V)) / zr))
-    disks.append((0.0, 0.0, par[W.PAR_ZCAP] / zr))
+    disks = _disks(r, par, U0)
     c = np.asarray(centre, float)
 
     def f(z):
@@ -145,8 +150,9 @@ def step2_reference(r, par, Ip, In, U0, centre):
 
     z = cp.Variable(2)
     cons = [cp.norm(z - np.array([cx, cy])) <= rr for cx, cy, rr in disks]
+    sc = max(float(f(c)), float(f(np.zeros(2))), 1e-30)
     obj = (0.5 * cp.sum_squares(G @ z - e) + 0.5 * eps * cp.sum_squares(z)
-           + 0.5 * rho * cp.sum_squares(z - c))
+           + 0.5 * rho * cp.sum_squares(z - c)) / sc
     cp.Problem(cp.Minimize(obj), cons).solve(solver="CLARABEL")
     zs = np.array(z.value)
     # made feasible: pulled towards the centre of the cap (inside every disk that holds 0)
@@ -177,3 +183,123 @@ def iterate(r, par, n, Uz=0j, Ip=0j, In=0j, U0=0.0):
         Ip, In, U0, Uz = complex(o["Isum_p"]), complex(o["Isum_n"]), float(o["U0"]), complex(
             o["U_z"])
     return o
+
+
+def random_inputs(n, seed=0, singular_fraction=0.15):
+    """Random Method 6 inputs in SI: list of (input record, previous U_z).
+
+    The operating points of ``tests/method5_reference.random_points`` (pu; a fraction exactly
+    on the rings of Methods 0/1, 2/3 and 4/5, ``singular_points``) with a random zero sequence
+    of the differential voltage, random previous allocations within the limits, random
+    capacitor voltage sums around the rated one (some below U_dc: no U_z headroom) and a
+    random previous U_z within the cap.
+    """
+    import method5_reference as M5
+
+    params, par, rec = setup()
+    Ub, Ib, Sn = params.U_base, params.I_base, params.S_n
+    rng = np.random.default_rng(seed)
+    pts5 = M5.random_points(n, seed=seed, singular_fraction=singular_fraction)
+    zcap = par[W.PAR_ZCAP]
+    out = []
+    for op, P, idc, Im, U0 in pts5:
+        r = rec[0].copy()
+        r["Ud_p"] = op["Ud_p"] * Ub
+        r["Ud_n"] = op["Ud_n"] * Ub
+        r["Ug_p"] = (op["Ud_p"] - M5.Z_EQ * op["Is_p"]) * Ub
+        r["Ug_n"] = (op["Ud_n"] - M5.Z_EQ * op["Is_n"]) * Ub
+        r["Is_p"] = op["Is_p"] * Ib
+        r["Is_n"] = op["Is_n"] * Ib
+        r["Ud_0"] = complex(*rng.normal(scale=0.02, size=2)) * Ub if rng.random() < 0.3 else 0j
+        r["P_ul"] = np.asarray(P) * Sn / 3.0
+        r["I_dc"] = np.asarray(idc) * Ib
+        r["I_max"] = np.asarray(Im) * Ib
+        r["U0_max"] = U0 * Ub
+        r["v_sum"] = params.U_dc * rng.uniform(0.95, 1.25, size=6)
+        g = rng.uniform(0, 1)
+        ip = complex(*rng.normal(scale=0.2, size=2)) * Ib * g
+        inn = complex(*rng.normal(scale=0.2, size=2)) * Ib * g
+        # previous currents scaled into this update's limits (as the last update left them)
+        f = 1.0
+        for k in range(3):
+            m = abs(phase(ip, inn, k))
+            if m > r["I_max"][k]:
+                f = min(f, r["I_max"][k] / m)
+        r["Isum_p_prev"], r["Isum_n_prev"] = ip * f, inn * f
+        r["U0"] = rng.uniform(-1, 1) * r["U0_max"]
+        uz = complex(*rng.normal(size=2))
+        uz *= zcap * rng.uniform(0, 1) / max(abs(uz), 1e-300)
+        out.append((r, uz if rng.random() < 0.8 else 0j))
+    return out
+
+
+def radial_centre(c, disks):
+    """The largest g in [0, 1] with g c in every disk (each contains 0), by bisection."""
+    def inside(z):
+        return all(math.hypot(z[0] - cx, z[1] - cy) <= rr for cx, cy, rr in disks)
+
+    c = np.asarray(c, float)
+    if inside(c):
+        return c
+    lo, hi = 0.0, 1.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if inside(mid * c) else (lo, mid)
+    return lo * c
+
+
+def check_point(r, par, Uz_prev):
+    """One update of the kernel against the model and Clarabel's sub-problems: a dict.
+
+    ``viol_*``: limit violations (relative to the limit's scale); ``model``: the kernel's
+    undelivered power against the model's, relative to the request; ``gap1``/``gap2``: the
+    kernel's step objectives minus Clarabel's answer made feasible, relative to the larger
+    of the two and 1e-12 (a correct kernel is never above it beyond the solvers' tolerance).
+    """
+    o, st = call(r, par, Uz_prev)
+    i_ref, u_ref = par[0], par[1]
+    zr, rho = par[W.PAR_ZREF], par[W.PAR_RHO]
+    Ip, In, U0, Uz = (complex(o["Isum_p"]), complex(o["Isum_n"]), float(o["U0"]),
+                      complex(o["U_z"]))
+    res = {}
+    lim = r["I_max"]
+    res["viol_i"] = max(abs(phase(Ip, In, k)) - lim[k] for k in range(3)) / max(lim.max(), 1.0)
+    res["viol_u0"] = (abs(U0) - r["U0_max"]) / max(r["U0_max"], 1.0)
+    # model: the undelivered power the kernel reports is the model's at its outputs
+    P = powers(r, Ip, In, U0, Uz)
+    req = max(np.linalg.norm(r["P_ul"]), 1.0)
+    res["model"] = float(np.max(np.abs((r["P_ul"] - P) - o["P_und"]))) / req
+    res["dc_sum"] = abs(float(np.sum(o["I_dc"]) - np.sum(r["I_dc"]))) / max(
+        np.abs(r["I_dc"]).max(), 1.0)
+    # step 1 at the previous U_z
+    c1 = np.array([r["Isum_p_prev"].real, r["Isum_p_prev"].imag, r["Isum_n_prev"].real,
+                   r["Isum_n_prev"].imag, 0.0]) / i_ref
+    c1[4] = r["U0"] / u_ref
+    xs, f1 = step1_reference(r, par, Uz_prev, c1, rho)
+    xk = np.array([Ip.real, Ip.imag, In.real, In.imag, 0.0]) / i_ref
+    xk[4] = U0 / u_ref
+    fk, fr = f1(xk), f1(xs)
+    res["gap1"] = (fk - fr) / max(abs(fr), 1e-12)
+    res["status1"] = int(st[W._OUT + 14])
+    # step 2 at the step-1 answer
+    zs, f2, disks = step2_reference(r, par, Ip, In, U0,
+                                    radial_centre(np.array([Uz_prev.real, Uz_prev.imag]) / zr,
+                                                  _disks(r, par, U0)))
+    zk = np.array([Uz.real, Uz.imag]) / zr
+    fk2, fr2 = f2(zk), f2(zs)
+    res["gap2"] = (fk2 - fr2) / max(abs(fr2), 1e-12)
+    res["viol_z"] = max(math.hypot(zk[0] - cx, zk[1] - cy) - rr for cx, cy, rr in disks)
+    res["its2"] = int(st[W._ITZ])
+    res["und"] = float(o["undelivered"]) / req
+    return res
+
+
+def _disks(r, par, U0):
+    zr = par[W.PAR_ZREF]
+    Rh = arm_head(r, par, U0)
+    d = []
+    for k in range(3):
+        V = phase(complex(r["Ud_p"]), complex(r["Ud_n"]), k) + complex(r["Ud_0"])
+        d.append((-V.real / zr, -V.imag / zr, max(Rh, abs(V)) / zr))
+    d.append((0.0, 0.0, par[W.PAR_ZCAP] / zr))
+    return d
