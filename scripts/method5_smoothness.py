@@ -4,7 +4,7 @@ For each case (arm-averaged model by default, the paper's short timing, recorded
 reports, over the fault window:
 
 - U_diff^0DC: RMS and largest change from one controller sample to the next, sign changes,
-  largest magnitude;
+  largest magnitude; the same changes of the zero-sequence U_z (Method 6; zero otherwise);
 - the circulating-current content above 1 kHz (RMS, FFT of the 10 kHz record, largest phase);
 - peak horizontal and vertical energy deviation, drift at clearance (``Result.metrics``);
 - the largest horizontal and vertical deviation in the late fault (1.2-2.0 s by default).
@@ -37,6 +37,8 @@ def smoothness(res: Result, late: tuple[float, float]) -> dict:
     sel = (t >= t0) & (t <= t1)
     u0 = res["U0dc"].values[sel]
     du = np.abs(np.diff(u0))
+    uz = res["U_z_re"].values[sel] + 1j * res["U_z_im"].values[sel]
+    duz = np.abs(np.diff(uz))
     ia = res["i_arm"].values
     isum = 0.5 * (ia[:, :3] + ia[:, 3:])
     dt = float(t[1] - t[0])
@@ -57,6 +59,9 @@ def smoothness(res: Result, late: tuple[float, float]) -> dict:
         "dU0_max_kV": float(du.max()) / 1e3,
         "U0_sign_changes": int(np.sum(np.diff(np.sign(u0)) != 0)),
         "U0_max_kV": float(np.abs(u0).max()) / 1e3,
+        "dUz_rms_kV": float(np.sqrt(np.mean(duz ** 2))) / 1e3,
+        "dUz_max_kV": float(duz.max()) / 1e3,
+        "Uz_max_kV": float(np.abs(uz).max()) / 1e3,
         "ripple_above_1kHz_A": ripple,
         "peak_E_ab_rel": m["peak_E_ab_rel"],
         "peak_E_ul_rel": m["peak_E_ul_rel"],
