@@ -1,10 +1,15 @@
 """Benchmark of the vectorised reference path (10^6 operating points, one core).
 
-Run:  PYTHONPATH=src python benchmarks/bench_refcalc.py [--n 1000000] [--methods 0 1 2 3 4 5]
+Run:  PYTHONPATH=src python benchmarks/bench_refcalc.py [--n 1000000] [--methods 0 1 2 3 4 5 6]
 
 Method 5 (``mmcsim.refcalc.method5``) runs on the same points with per-phase limits I_max and a
 U_diff^0DC bound; it is also timed on constrained (limits active, deliverable) and infeasible
 subsets, whose per-point cost is reported separately.
+
+Method 6 (``mmcsim.methods.whole``) exists only as a reference method: it is timed through the
+interface kernels, beside Method 5's interface kernel on the same input records (the points
+above in SI units of Table II, 1/3 of them with their request 30x larger), each update
+starting from the previous allocation of that point's first pass.
 
 Compile (or cache load) time is measured separately from the timed runs. Results are written
 to benchmarks/bench_refcalc.json next to this file.
@@ -21,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -96,6 +102,64 @@ def bench_method5(pts: tuple, n: int, repeat: int) -> dict:
     return res
 
 
+@njit(cache=True)
+def _rows(kernel, inputs, par, state, outputs):
+    for i in range(inputs.shape[0]):
+        kernel(inputs[i], par, state, outputs[i])
+
+
+def bench_interface(pts: tuple, n: int, repeat: int) -> dict:
+    """Methods 5 and 6 through their interface kernels on the same records (ns per update)."""
+    from mmcsim.control.interface import method_params
+    from mmcsim.methods import METHOD_INPUT, METHOD_OUTPUT, resolve_method
+    from mmcsim.plant.params import MMCParams
+    from mmcsim.refcalc.udiff0 import udiff0_bound
+    from mmcsim.studies.paper import paper_scenario
+
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P, Idc, _U0, Imax = pts
+    p = MMCParams()
+    sc = paper_scenario("internal_C", 5, "averaged")
+    Ub, Ib = p.U_base, p.I_base
+    rec = METHOD_INPUT.zeros(n)
+    rec["Ug_p"], rec["Ug_n"] = Ug_p * Ub, Ug_n * Ub
+    rec["Ud_p"], rec["Ud_n"] = Ud_p * Ub, Ud_n * Ub
+    rec["Is_p"], rec["Is_n"] = Is_p * Ib, Is_n * Ib
+    rec["Z_arm"] = p.Z_arm
+    big = np.arange(n) % 3 == 0
+    rec["P_ul"] = P * p.S_n * np.where(big, 30.0, 1.0)[:, None]
+    rec["I_dc"] = Idc * Ib
+    rec["I_max"] = (Imax * Ib)[:, None]
+    rec["U0_max"] = [udiff0_bound(p.U_dc, complex(a), complex(b), 0.05 * p.U_dc / 2, p.U_dc)
+                     for a, b in zip(rec["Ud_p"], rec["Ud_n"], strict=True)]
+    rec["v_sum"] = p.U_dc
+    rec["U_dc"], rec["omega"], rec["T"] = p.U_dc, p.omega, 1e-4
+    res = {}
+    for m in (5, 6):
+        meth = resolve_method(m)
+        par = method_params(meth, p, sc.op, sc.control)
+        state = np.zeros(meth.state_size)
+        out = METHOD_OUTPUT.zeros(n)
+        _rows(meth.kernel, rec[:10], par, state, out[:10])  # compile or load
+        _rows(meth.kernel, rec, par, state, out)  # first pass: the previous allocations
+        inp = rec.copy()
+        inp["Isum_p_prev"], inp["Isum_n_prev"], inp["U0"] = out["Isum_p"], out["Isum_n"], \
+            out["U0"]
+        times = []
+        for _ in range(repeat):
+            o = out.copy()  # U_z of the first pass is Method 6's previous U_z
+            t0 = time.perf_counter()
+            _rows(meth.kernel, inp, par, state, o)
+            times.append(time.perf_counter() - t0)
+        res[str(m)] = {"n_points": n, "best_s": min(times), "median_s": float(np.median(times)),
+                       "ns_per_update": 1e9 * min(times) / n,
+                       "fraction_limited": float(o["limited"].mean())}
+        print(f"method {m} (interface): {res[str(m)]['ns_per_update']:.0f} ns/update, limited "
+              f"{res[str(m)]['fraction_limited']:.1%}")
+    res["6_minus_5_ns"] = res["6"]["ns_per_update"] - res["5"]["ns_per_update"]
+    print(f"method 6 - method 5: {res['6_minus_5_ns']:.0f} ns/update")
+    return res
+
+
 def machine() -> dict:
     def sh(cmd):
         try:
@@ -112,7 +176,7 @@ def machine() -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--methods", type=int, nargs="*", default=[0, 1, 2, 3, 4, 5])
+    ap.add_argument("--methods", type=int, nargs="*", default=[0, 1, 2, 3, 4, 5, 6])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
@@ -128,6 +192,9 @@ def main() -> None:
     for m in args.methods:
         if m == 5:
             results["5"] = bench_method5(pts, args.n, args.repeat)
+            continue
+        if m == 6:
+            results["interface_5_6"] = bench_interface(pts, min(args.n, 200_000), args.repeat)
             continue
         times = []
         for _ in range(args.repeat):
