@@ -5,7 +5,7 @@ then the sections ``[params]``, ``[op]``, ``[control]``, ``[sim]`` and ``[fault]
 single fields (names and meanings in ``docs/user-guide.md``)::
 
     base = "ac_C"          # a built-in scenario (mmcsim list); default "rated"
-    method = 2             # AC additive current reference method 0-5 (= control.method)
+    method = 2             # AC additive current reference method 0-6 (= control.method)
     model = "averaged"     # "averaged" or "submodule" (= sim.model)
     timing = "short"       # fault timing of the built-in scenario: "short" or "paper"
     name = "ac_C_method2"

@@ -48,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="grid of the preset (default coarse)")
     p.add_argument("--methods", "--method", dest="methods", default="0,1,2,3,4,5",
                    metavar="METHODS",
-                   help="comma-separated methods of the preset: 0-5 and import paths "
+                   help="comma-separated methods of the preset: 0-6 and import paths "
                         "package.module:function (default 0,1,2,3,4,5)")
     p.add_argument("--out", "-o", default=None, metavar="DIR",
                    help="output folder of the preset sweep (default: map_<preset>_"

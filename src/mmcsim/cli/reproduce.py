@@ -101,7 +101,7 @@ def main(args: argparse.Namespace) -> int:
             methods.append(method_spec(x.strip()))
         except ValueError as exc:
             raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed: give "
-                             f"a comma-separated list of 0-5 and import paths ({exc})") \
+                             f"a comma-separated list of 0-6 and import paths ({exc})") \
                 from None
     scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
     for x in scen or []:

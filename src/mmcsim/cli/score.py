@@ -37,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     from mmcsim.cli.sweep import add_run_options
 
     p.add_argument("methods", nargs="+", metavar="METHOD",
-                   help="methods to score: 0-5 or import paths package.module:function")
+                   help="methods to score: 0-6 or import paths package.module:function")
     p.add_argument("--against", default="4,5",
                    help="comma-separated methods to put beside them (default 4,5)")
     p.add_argument("--out", "-o", default=None, metavar="DIR",

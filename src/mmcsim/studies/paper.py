@@ -70,7 +70,7 @@ def paper_scenario(
     name : str
         One of :data:`PAPER_SCENARIOS`.
     method : int or str
-        AC additive current reference method: 0-5 or the import path of any other
+        AC additive current reference method: 0-6 or the import path of any other
         (:mod:`mmcsim.methods`; the deviation cases use 4 in the paper but any method is
         accepted).
     model : {"submodule", "averaged"}
