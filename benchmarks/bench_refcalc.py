@@ -108,17 +108,14 @@ def _rows(kernel, inputs, par, state, outputs):
         kernel(inputs[i], par, state, outputs[i])
 
 
-def bench_interface(pts: tuple, n: int, repeat: int) -> dict:
-    """Methods 5 and 6 through their interface kernels on the same records (ns per update)."""
-    from mmcsim.control.interface import method_params
-    from mmcsim.methods import METHOD_INPUT, METHOD_OUTPUT, resolve_method
+def interface_records(pts: tuple, n: int):
+    """The points as METHOD_INPUT records in SI units of Table II (every third request 30x)."""
+    from mmcsim.methods import METHOD_INPUT
     from mmcsim.plant.params import MMCParams
     from mmcsim.refcalc.udiff0 import udiff0_bound
-    from mmcsim.studies.paper import paper_scenario
 
-    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P, Idc, _U0, Imax = pts
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P, Idc, _U0, Imax = (a[:n] for a in pts)
     p = MMCParams()
-    sc = paper_scenario("internal_C", 5, "averaged")
     Ub, Ib = p.U_base, p.I_base
     rec = METHOD_INPUT.zeros(n)
     rec["Ug_p"], rec["Ug_n"] = Ug_p * Ub, Ug_n * Ub
@@ -133,22 +130,42 @@ def bench_interface(pts: tuple, n: int, repeat: int) -> dict:
                      for a, b in zip(rec["Ud_p"], rec["Ud_n"], strict=True)]
     rec["v_sum"] = p.U_dc
     rec["U_dc"], rec["omega"], rec["T"] = p.U_dc, p.omega, 1e-4
+    return rec
+
+
+def interface_method(m: int, rec):
+    """(kernel, par, state, input, output) of built-in ``m`` for a second pass over ``rec``.
+
+    A first pass from zero gives each point its previous allocation (and Method 6 its
+    previous U_z, in the output records); the second pass is the one measured.
+    """
+    from mmcsim.control.interface import method_params
+    from mmcsim.methods import METHOD_OUTPUT, resolve_method
+    from mmcsim.plant.params import MMCParams
+    from mmcsim.studies.paper import paper_scenario
+
+    sc = paper_scenario("internal_C", m, "averaged")
+    meth = resolve_method(m)
+    par = method_params(meth, MMCParams(), sc.op, sc.control)
+    state = np.zeros(meth.state_size)
+    out = METHOD_OUTPUT.zeros(rec.shape[0])
+    _rows(meth.kernel, rec, par, state, out)
+    inp = rec.copy()
+    inp["Isum_p_prev"], inp["Isum_n_prev"], inp["U0"] = out["Isum_p"], out["Isum_n"], out["U0"]
+    return meth.kernel, par, state, inp, out
+
+
+def bench_interface(pts: tuple, n: int, repeat: int) -> dict:
+    """Methods 5 and 6 through their interface kernels on the same records (ns per update)."""
+    rec = interface_records(pts, n)
     res = {}
     for m in (5, 6):
-        meth = resolve_method(m)
-        par = method_params(meth, p, sc.op, sc.control)
-        state = np.zeros(meth.state_size)
-        out = METHOD_OUTPUT.zeros(n)
-        _rows(meth.kernel, rec[:10], par, state, out[:10])  # compile or load
-        _rows(meth.kernel, rec, par, state, out)  # first pass: the previous allocations
-        inp = rec.copy()
-        inp["Isum_p_prev"], inp["Isum_n_prev"], inp["U0"] = out["Isum_p"], out["Isum_n"], \
-            out["U0"]
+        kernel, par, state, inp, out = interface_method(m, rec)
         times = []
         for _ in range(repeat):
-            o = out.copy()  # U_z of the first pass is Method 6's previous U_z
+            o = out.copy()
             t0 = time.perf_counter()
-            _rows(meth.kernel, inp, par, state, o)
+            _rows(kernel, inp, par, state, o)
             times.append(time.perf_counter() - t0)
         res[str(m)] = {"n_points": n, "best_s": min(times), "median_s": float(np.median(times)),
                        "ns_per_update": 1e9 * min(times) / n,

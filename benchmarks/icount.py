@@ -13,6 +13,7 @@ Usage (re-executes itself under valgrind)::
     PYTHONPATH=src python benchmarks/icount.py loop --model submodule --n 50 433 1000
     PYTHONPATH=src python benchmarks/icount.py blocks          # averaged closed loop, per block
     PYTHONPATH=src python benchmarks/icount.py refcalc         # reference library, per point
+    PYTHONPATH=src python benchmarks/icount.py methods         # Methods 5 and 6, per update
 
 ``loop`` counts the compiled loop (``run_loop``) of a closed-loop run (``--controller paper``,
 default) or of the open loop with the steady-state references (``--controller openloop``) and
@@ -21,6 +22,10 @@ start is not typical: the per-submodule arms all start at the same voltage).
 
 ``refcalc`` counts the vectorised reference kernels of Methods 0-5 on ``--points`` of the
 typical operating points of ``bench_refcalc.py`` (the same generator), per point.
+
+``methods`` counts the interface kernels of Methods 5 and 6 per update on the same points as
+records (``bench_refcalc.interface_records``: every third request 30x larger), each update
+from the allocation of an uncounted first pass.
 
 ``blocks`` measures the averaged closed loop block by block (``docs/benchmarks.md``): each block
 of the loop and of the controller is called ``--calls`` times from a compiled driver on the
@@ -253,6 +258,18 @@ def prog_refcalc(args) -> None:
                         out)
 
 
+def prog_methods(args) -> None:
+    sys.path.insert(0, str(HERE))
+    from bench_refcalc import _rows, interface_method, interface_records, operating_points
+
+    cnt = Counter(Path(os.environ["ICOUNT_LIB"]))
+    n = args.points
+    rec = interface_records(operating_points(n), n)
+    for m in (5, 6):
+        kernel, par, state, inp, out = interface_method(m, rec)
+        cnt.measure(f"method {m} interface calls={n}", _rows, kernel, inp, par, state, out)
+
+
 def report(counts: dict[str, dict[str, int]]) -> dict:
     """Print the counts per plant step (label ``steps=n``) or per call (``calls=n``)."""
     out = {}
@@ -290,7 +307,9 @@ def main(argv=None) -> int:
     rp = sub.add_parser("refcalc")
     rp.add_argument("--points", type=int, default=20000)
     rp.add_argument("--methods", type=int, nargs="*", default=[0, 1, 2, 3, 4, 5])
-    for p in (lp, bp, rp):
+    mp = sub.add_parser("methods")
+    mp.add_argument("--points", type=int, default=3000)
+    for p in (lp, bp, rp, mp):
         p.add_argument("--json", type=Path, default=None)
         p.add_argument("--branch-sim", action="store_true",
                        help="also simulate branch prediction (mispredicted branches)")
@@ -313,7 +332,8 @@ def main(argv=None) -> int:
             args.json.write_text(json.dumps(out, indent=2) + "\n")
         return 0
     if os.environ.get("ICOUNT_LIB"):  # inside valgrind
-        {"loop": prog_loop, "blocks": prog_blocks, "refcalc": prog_refcalc}[args.cmd](args)
+        {"loop": prog_loop, "blocks": prog_blocks, "refcalc": prog_refcalc,
+         "methods": prog_methods}[args.cmd](args)
         return 0
     argv = sys.argv[1:] if argv is None else argv
     counts = under_valgrind([a for a in argv if a != "--branch-sim"],

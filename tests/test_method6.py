@@ -181,7 +181,7 @@ def test_u_z_not_used_where_the_currents_deliver_and_returns_to_zero(setup):
 # ------------------------------------------------------------------------ continuity
 def test_one_update_is_continuous_across_the_ring(setup):
     """Across the ring (the ratio swept by +-3 % in steps of 1e-5, previous allocation held)
-    the outputs move by at most a small fraction of their range per step: no jump where the
+    the outputs move by less than 1e-4 of their range per step: no jump where the
     AC map alone loses rank."""
     params, par, rec = setup
     for ang in (0.0, 1.0, 2.4):
@@ -197,7 +197,7 @@ def test_one_update_is_continuous_across_the_ring(setup):
         X = np.array(outs)
         step = np.abs(np.diff(X, axis=0)).max(axis=0)
         rng = np.array([0.5 * params.I_base] * 4 + [par[W.PAR_ZCAP]] * 2 + [r["U0_max"]])
-        assert np.all(step < 2e-3 * rng), step / rng
+        assert np.all(step < 1e-4 * rng), step / rng  # measured at most 7e-6
 
 
 def test_one_update_is_lipschitz_in_its_inputs(setup):
