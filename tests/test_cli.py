@@ -163,7 +163,7 @@ def test_list(capsys):
         assert needle in out
     assert cli.main(["list", "methods"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 8  # header, Methods 0-5, how to add one
+    assert len(lines) == 9  # header, Methods 0-6, how to add one
     assert "package.module:function" in lines[-1]
 
 

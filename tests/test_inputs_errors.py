@@ -176,7 +176,7 @@ def test_argparse_errors_are_one_line(capsys):
     assert "\n" not in err and "invalid choice" in err and "--help" in err
     assert cli.main(["run", "--method", "7"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "parameter 'method' = 7 is not allowed" in err and "0-5" in err
+    assert "\n" not in err and "parameter 'method' = 7 is not allowed" in err and "0-6" in err
 
 
 def test_the_guide_lists_every_scenario_key():

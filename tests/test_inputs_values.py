@@ -77,7 +77,7 @@ def test_study_save_netcdf_must_be_a_boolean():
 def test_method_is_a_builtin_number_or_an_import_path_everywhere():
     from mmcsim.studies.paper import paper_scenario
 
-    for bad in (2.0, True, "2.0", 6, "two", "mod:", ["2"]):
+    for bad in (2.0, True, "2.0", 7, "two", "mod:", ["2"]):
         with pytest.raises(ValueError, match="method"):
             paper_scenario("ac_C", method=bad)
         with pytest.raises(ValueError, match="method"):
