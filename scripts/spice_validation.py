@@ -18,26 +18,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from mmcsim._machine import cpu_model
 from mmcsim.validation.netlist import SpiceOptions
 from mmcsim.validation.replay import DEVIATIONS, EARTHED_DC_RL, NOMINAL, Replay, replay
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def figure(runs: list[Replay], path: Path) -> None:
