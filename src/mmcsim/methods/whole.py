@@ -95,8 +95,8 @@ from mmcsim.refcalc.vertical import (
 #: the arm voltage headroom at the rated point, a peak value): U_z is an RMS phasor, so
 #: ``U_ref / sqrt(2)`` spends the same headroom in a phase it is aligned with.
 U_Z_REF_FRAC = 1.0 / math.sqrt(2.0)
-#: Cap of |U_z| as a fraction of ``U_ref``: the same headroom as the cost scale. It bounds the
-#: DC shift U_z asks for, |Re(U_z conj I_s^k)| / U_dc: 52 A at the rated grid current of
+#: Cap of ``|U_z|`` as a fraction of ``U_ref``: the same headroom as the cost scale. It bounds the
+#: DC shift U_z asks for, ``|Re(U_z conj I_s^k)| / U_dc``: 52 A at the rated grid current of
 #: Table II with i_lim = 1.1 pu, 4 % of the arm current rating (the limiter's allowed AC
 #: current is computed with the controller's DC currents, without that shift).
 U_Z_CAP_FRAC = 1.0 / math.sqrt(2.0)
