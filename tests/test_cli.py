@@ -303,3 +303,21 @@ def test_list_signals_names_every_recorded_signal(capsys):
     assert cli.main(["list", "signals"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines()[1:]]
     assert names == sorted(SIGNALS)
+
+
+def test_score_passes_its_run_options_on(monkeypatch, tmp_path):
+    """--scheduler, --allow-large and --netcdf reach the bench (not only --jobs/--backend)."""
+    import mmcsim.sweep.score as score_mod
+    from mmcsim.cli import main
+
+    seen = {}
+
+    def fake(methods, out, **kw):
+        seen.update(kw)
+        raise KeyboardInterrupt  # stop before any work; the command reports an interrupt
+
+    monkeypatch.setattr(score_mod, "score", fake)
+    main(["score", "4", "--against", "5", "--out", str(tmp_path / "s"), "--scheduler",
+          "tcp://127.0.0.1:1", "--allow-large", "--netcdf", "-q"])
+    assert seen["scheduler"] == "tcp://127.0.0.1:1" and seen["backend"] == "dask"
+    assert seen["allow_large"] is True and seen["netcdf"] is True

@@ -91,7 +91,8 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = score(methods, out, against=against, model=args.model, resolution=args.resolution,
                 scenarios=scen, jobs=args.jobs, backend=args.backend,
-                progress=False if args.quiet else None, figures=not args.no_figures)
+                progress=False if args.quiet else None, figures=not args.no_figures,
+                scheduler=args.scheduler, allow_large=args.allow_large, netcdf=args.netcdf)
     s = res["summary"]
     for m in res["scored"]:
         mp = res["map"]["methods"][m]

@@ -49,7 +49,8 @@ MAP_KEYS = ["neg_ratio", "neg_angle_deg"]
 def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
           resolution: str = "dense", scenarios: list[str] | None = None,
           jobs: int | None = None, backend: str = "joblib", progress: bool | None = None,
-          figures: bool = True, cost_points: int = 400) -> dict:
+          figures: bool = True, cost_points: int = 400, scheduler: str | None = None,
+          allow_large: bool = False, netcdf: bool = False) -> dict:
     """Run the bench for some methods and write the report into ``out``.
 
     Parameters
@@ -77,6 +78,12 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
         Draw the map and case figures.
     cost_points : int
         Inputs of the cost measurement.
+    scheduler : str, optional
+        Dask scheduler address of the map runs (with ``backend="dask"``).
+    allow_large : bool
+        Run cases and maps above the resource limits (:mod:`mmcsim.studies.budget`).
+    netcdf : bool
+        Also write every map run's dataset (``map/runs/``, ``map_off/runs/``).
 
     Returns
     -------
@@ -104,7 +111,7 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
     # 1. the paper's cases
     rows = reproduce(out / "cases", model=model, timing="short", scenarios=scenarios,
                      methods=tuple(specs), jobs=jobs, progress=bool(progress),
-                     figures=False)
+                     figures=False, allow_large=allow_large)
     cases = _case_table(rows, specs)
     # 2. the survival map, and the same grid with the vertical loops off
     study = preset_study("sequence", resolution, methods=tuple(specs))
@@ -112,7 +119,10 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
     off = preset_study("sequence", resolution, methods=(4,))
     off = replace(off, name=f"score_map_{resolution}_vertical_off",
                   base=off.base.with_(control={"vertical_control": False}))
-    kw = dict(backend=backend, n_jobs=jobs, progress=progress, resume=True)
+    if netcdf:
+        study, off = replace(study, save_netcdf=True), replace(off, save_netcdf=True)
+    kw = dict(backend=backend, n_jobs=jobs, scheduler=scheduler, progress=progress, resume=True,
+              allow_large=allow_large)
     run_sweep(study, out / "map", **kw)
     run_sweep(off, out / "map_off", **kw)
     from mmcsim.sweep.maps import make_maps, normalise_methods
