@@ -13,7 +13,9 @@ ordered list of them and turns into
   (:meth:`Record.markdown`).
 
 Records may nest: a field whose ``record`` is another :class:`Record` becomes a nested
-structured field (numba copies such sub-records by assignment, ``held.sig = out.sig``).
+structured field. Compiled code copies a sub-record with :func:`copy_record`
+(``copy_record(ls.held, ls.out)``): numba's own assignment ``ls.held = ls.out`` moves it one
+byte at a time.
 
 Dimension names follow the result datasets: a trailing length 3 is ``phase`` (a, b, c), a
 trailing length 6 is ``arm`` (ua, ub, uc, la, lb, lc); any other shape needs explicit ``dims``.
@@ -25,6 +27,9 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 #: Sampling rate names of recorded signals.
 RATES = ("plant", "control", "derived")
@@ -239,3 +244,32 @@ def set_fields(rec: np.void | np.ndarray, **values) -> None:
             target[...] = arr
         else:
             r[key] = val
+
+
+@intrinsic
+def copy_record(typingctx, dst, src):
+    """Copy the record ``src`` into ``dst`` (compiled code; both of one record type).
+
+    One ``memcpy`` of the record's size, 8-byte aligned (every field is an 8-byte word,
+    :class:`Record`), which LLVM turns into a few vector moves. numba's assignment of a
+    sub-record (``ls.held = ls.out``) loads and stores it one byte at a time; the 8-byte
+    reads of the copy that follow cannot be served from those byte stores and wait for them
+    to drain: on an AMD Zen 5 host 31 % of the averaged loop's samples (``perf record -e
+    cpu-clock``) fell on the first stores after such a copy, and the loop took 554-594 ns per
+    plant step against 339-437 with this copy (benchmarks/bench_loop_target.py, alternated).
+
+    Parameters
+    ----------
+    dst, src : numba Record
+        Records of the same dtype (e.g. two sub-records of one kind).
+    """
+    if not (isinstance(dst, types.Record) and dst == src):
+        return None
+    sig = types.void(dst, src)
+
+    def codegen(context, builder, signature, args):
+        size = context.get_constant(types.intp, signature.args[0].size)
+        cgutils.raw_memcpy(builder, args[0], args[1], size, 1, align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen

@@ -43,7 +43,7 @@ from mmcsim.plant.model import (
     plant_step,
 )
 from mmcsim.plant.signals import MEASUREMENTS
-from mmcsim.records import Record, Var
+from mmcsim.records import Record, Var, copy_record
 
 #: Engine status codes (``LOOP_STATE.code``).
 COMPLETED = 0
@@ -114,12 +114,12 @@ def _sample_and_control(ls, plant, ctrl, t, ug, delay):
     control_step(ctrl, meas, t, ls.out)
     # zero-order hold, optionally after a one-sample computation delay
     if ls.started == 0 or delay == 0:
-        ls.held = ls.out
-        ls.pending = ls.out
+        copy_record(ls.held, ls.out)
+        copy_record(ls.pending, ls.out)
         ls.started = 1
     else:
-        ls.held = ls.pending
-        ls.pending = ls.out
+        copy_record(ls.held, ls.pending)
+        copy_record(ls.pending, ls.out)
     if ls.out.error > 0.5:
         ls.code = METHOD_FAILED
     elif ls.out.trip > 0.5:
@@ -152,7 +152,7 @@ def _record(row, ls, plant, t, ug, measured):
         row.u_ref[j] = ls.held.u_ref[j]
     row.v_n = v_n
     row.i_dc = meas.i_dc
-    row.ctrl = ls.held.sig
+    copy_record(row.ctrl, ls.held.sig)
     plant_record(plant, ls.ir)
 
 
