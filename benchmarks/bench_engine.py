@@ -1,4 +1,4 @@
-"""Speed benchmark of the compiled engine (issue 3, "Speed").
+"""Speed benchmark of the compiled engine.
 
 Runs 7 simulated seconds at the paper's ratings (Table II, N = 433, dt = 20 us, T_s = 100 us,
 one-sample delay) for the arm-averaged and the per-submodule model and reports wall time,
@@ -37,8 +37,8 @@ the reference, not the cost of a step.
 same process, on the rated point (averaged and per-submodule, ``--t-end``) and through the
 internal singular sag D (averaged, short timing: fault 0.5-2.0 s, run to 3 s, recorded every
 1 ms, through :meth:`mmcsim.studies.scenario.Scenario.run`, wall time of the compiled loop), and
-reports each method's cost per controller sample relative to the first (issue 15: Method 5 at
-most 1 us more than Method 4). ``--methods`` with no value skips it.
+reports each method's cost per controller sample relative to the first (the target:
+Method 5 at most 1 us more than Method 4). ``--methods`` with no value skips it.
 """
 
 from __future__ import annotations
@@ -290,8 +290,8 @@ def measure_compile(model: str, controller: str = "paper") -> dict:
     """Cold compile (empty NUMBA_CACHE_DIR) and cached load, each in a fresh process.
 
     Both use the same temporary cache folder: the second process loads what the first
-    compiled. (Until 2026-12-24 the cached probe used numba's default folder in the source
-    tree instead, so the first model's "cached" figure was a second cold compile.)
+    compiled (numba's default folder in the source tree would make the first model's
+    "cached" figure a second cold compile).
     """
     res = {}
     env = dict(os.environ)

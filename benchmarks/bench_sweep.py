@@ -1,4 +1,4 @@
-"""Sweep benchmark (issue 7): survival maps of >= 1000 arm-averaged 1.5 s runs on this machine.
+"""Sweep benchmark: survival maps of >= 1000 arm-averaged 1.5 s runs on this machine.
 
 Runs the built-in map studies (``mmcsim.sweep.study.preset_study``) with the default joblib
 backend on all local cores: every run is an arm-averaged simulation of 1.5 simulated seconds

@@ -2,9 +2,9 @@
 Mechanism figures of the fault-inception transient
 ==================================================
 
-The timelines of ``docs/transients.md`` (issue 14).
+The timelines of ``docs/transients.md``.
 For internal singular D, E and F and AC-grid singular C this runs the named case (arm-averaged
-model, recorded every 100 us) with the limiter of before issue 14 (``control.limiter="fixed"``:
+model, recorded every 100 us) with the fixed limiter (``control.limiter="fixed"``:
 0.5 pu, whole solution scaled) and with the default headroom limiter, and draws them side by
 side (:func:`mmcsim.studies.transients.mechanism_figure`): extracted sequences, conditioning of
 the method's matrix, AC additive currents against their limit, vertical power references,
@@ -73,7 +73,7 @@ def run_case(name: str, method: int, control: dict, t_after: float):
 
 
 def _col_name(control: dict) -> str:
-    lim = "'fixed' limiter (before issue 14)" if control.get("limiter") == "fixed" else (
+    lim = "'fixed' limiter (0.5 pu)" if control.get("limiter") == "fixed" else (
         f"headroom limiter, rule {control['limit_rule']}" if "limit_rule" in control else
         "default (headroom, damp)")
     return lim + (", vertical control off" if control.get("vertical_control") is False else "")

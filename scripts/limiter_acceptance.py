@@ -1,9 +1,9 @@
-"""Acceptance measurements of issues 14 and 15 (``docs/transients.md``, section 5; Method 5).
+"""Acceptance measurements of the headroom limiter and Method 5 (``docs/transients.md``, section 5).
 
 Runs (arm-averaged model, 2 workers by default, skipping output folders that exist):
 
 - the paper's comparison (52 runs, short timing) with the default limiter, with
-  ``control.limiter = "fixed"`` (before issue 14) and with the vertical loops off;
+  ``control.limiter = "fixed"`` (0.5 pu, whole solution scaled) and with the vertical loops off;
 - the 9 x 12 sequence grid of the issue (|U+| = 0.5 pu, |U-|/|U+| 0.5-1.5 with the singular
   rings 1.0825 and 1.1261, 12 angles, I_s+ = 0.94 pu, fault 0.3-1.3 s, run to 1.5 s) and the
   Bollen preset map (types C-G x V 0, 0.2 ... 1 x phase a, b, c, fault 0.5-1.25 s), each with the
@@ -66,7 +66,8 @@ def main(argv=None) -> None:
     from mmcsim.sweep import load_results, run_sweep
     from mmcsim.sweep.study import study_from_dict
 
-    ap = argparse.ArgumentParser(description="Acceptance measurements of issues 14 and 15.")
+    ap = argparse.ArgumentParser(
+        description="Acceptance measurements of the headroom limiter and Method 5.")
     ap.add_argument("--out", required=True, help="folder for all runs")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--rule", default=None, help="limit_rule of the headroom limiter")
@@ -124,7 +125,7 @@ def main(argv=None) -> None:
             print(f"  {kind} {tag}: off {c['off']}; " + "; ".join(
                 f"M{m} {c[m]['ride']} ({c[m]['clean']} clean, harm {c[m]['harm']})"
                 for m in methods if m in c))
-    # 3b. Method 5 against Methods 0-4 (issue 15): rides through wherever any of them does,
+    # 3b. Method 5 against Methods 0-4: rides through wherever any of them does,
     # and ends without sustained drift wherever at least one of them does
     print("== Method 5 against Methods 0-4 and vertical control off (default limiter)")
     for kind, keys in (("grid", ["neg_ratio", "neg_angle_deg"]),

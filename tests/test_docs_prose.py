@@ -2,10 +2,10 @@
 
 Two checks without Sphinx or network:
 
-- **Prose.** The pages (``README.md``, ``docs/*.md``) and the sources' docstrings and comments
-  (``src/**/*.py``) carry no tracker numbers, development dates, commit hashes or diary phrasing
-  (:data:`PATTERNS`, :data:`HEADING_PATTERNS`); history belongs in ``CHANGELOG.md`` and the
-  commit messages.
+- **Prose.** The pages (``README.md``, ``docs/*.md``) and the docstrings and comments of
+  ``src/**/*.py``, ``examples/``, ``benchmarks/`` and ``scripts/`` carry no tracker numbers,
+  development dates, commit hashes or diary phrasing (:data:`PATTERNS`,
+  :data:`HEADING_PATTERNS`); history belongs in ``CHANGELOG.md`` and the commit messages.
 - **Links.** Every relative Markdown link and every ``{doc}`` reference of ``README.md`` and
   ``docs/*.md`` names a file (or a generated page: the API reference, the gallery) that exists,
   and a ``#fragment`` names a heading of the target page; a reference to another page of the
@@ -43,7 +43,9 @@ HEADING_PATTERNS = [
 
 def prose_files() -> list[Path]:
     return [ROOT / "README.md", *sorted(DOCS.glob("*.md")),
-            *sorted((ROOT / "src").rglob("*.py"))]
+            *sorted((ROOT / "src").rglob("*.py")),
+            *[f for d in ("examples", "benchmarks", "scripts")
+              for f in sorted((ROOT / d).glob("*.py"))]]
 
 
 def violations(text: str, markdown: bool = True) -> list[tuple[int, str, str]]:
