@@ -21,10 +21,11 @@ from mmcsim.cli._common import (
     refuse_existing,
     result_labels,
 )
-from mmcsim.cli.run import FIGURE_FORMATS
+from mmcsim.io import outputs as files
+from mmcsim.io.outputs import FIGURE_FORMATS
 
 NAME = "plot"
-HELP = "draw figures from saved result.nc files"
+HELP = f"draw figures from saved {files.RESULT} files"
 DESCRIPTION = (
     "Draw figures from saved results. By default each figure is written next to its result "
     "file as <kind>.<format>; kind 'compare' overlays several results (e.g. one per method) in "
@@ -55,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The same parser.
     """
-    p.add_argument("results", nargs="+", help="result.nc file(s)")
+    p.add_argument("results", nargs="+", help=f"{files.RESULT} file(s)")
     p.add_argument("--kind", default="summary",
                    help="comma-separated plot kinds (mmcsim list plots); default summary")
     p.add_argument("--out", default=None,
@@ -182,24 +183,25 @@ def main(args: argparse.Namespace) -> int:
 
     plan: list[tuple[str, int | None, Path]] = []  # (kind or compare_<q>, result index, path)
     if "compare" in kinds:
-        for q in ("vertical", "horizontal"):
+        for q in files.COMPARE_QUANTITIES:
             if folder is not None:
-                target = inside(folder, f"compare_{q}.{fmt}")
+                target = inside(folder, files.compare_name(q, fmt))
             elif file_target is not None:
                 o = file_target
                 target = o if q == "vertical" else o.with_name(f"{o.stem}_{q}{o.suffix}")
             else:
-                target = results[0][0].parent / f"compare_{q}.{fmt}"
+                target = results[0][0].parent / files.compare_name(q, fmt)
             plan.append((f"compare_{q}", None, target))
     for i, (p, _) in enumerate(results):
         for k in single:
+            name = files.figure_name(k, fmt)
             if folder is not None:
-                target = inside(folder, f"{labels_of[i]}_{k}.{fmt}" if labels_of else
-                                f"{k}.{fmt}")
+                target = inside(folder, files.prefixed(labels_of[i] if labels_of else None,
+                                                       name))
             elif file_target is not None:
                 target = file_target
             else:
-                target = p.parent / f"{k}.{fmt}"
+                target = p.parent / name
             plan.append((k, i, target))
     paths = [t for _, _, t in plan]
     dup = sorted({str(t) for t in paths if paths.count(t) > 1})

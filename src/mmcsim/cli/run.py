@@ -25,6 +25,7 @@ from mmcsim.cli._common import (
     note,
     warn,
 )
+from mmcsim.io import outputs as files
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -35,21 +36,16 @@ if TYPE_CHECKING:  # pragma: no cover
 #: Built-in case of a bare ``mmcsim run``: AC-grid singular sag C, Method 4, averaged model.
 DEFAULT_CASE = "ac_C"
 
-#: Files ``mmcsim run`` writes into its folder.
-RUN_FILES = ("result.nc", "config.toml", "config.json", "metrics.csv", "summary.png")
-#: Figure formats ``mmcsim plot`` writes (``--format``).
-FIGURE_FORMATS = ("png", "pdf", "svg")
-
 NAME = "run"
-HELP = "simulate one scenario and write result.nc, config, metrics, figure"
+HELP = f"simulate one scenario and write {files.RESULT}, config, metrics, figure"
 DESCRIPTION = (
-    "Simulate one scenario (a built-in name or a TOML scenario file). Writes result.nc "
-    "(netCDF), config.toml and config.json (the resolved configuration), metrics.csv and "
-    "summary.png into the output folder, each atomically. Everything is checked before the "
-    "simulation starts. An existing non-empty output folder is refused unless --force is "
-    "given, which replaces the mmcsim outputs in it (also the figures and exports of mmcsim "
-    "plot/export) and leaves other files alone. A tripped converter is a valid outcome (exit "
-    "code 0)."
+    f"Simulate one scenario (a built-in name or a TOML scenario file). Writes {files.RESULT} "
+    f"(netCDF), {files.CONFIG_TOML} and {files.CONFIG_JSON} (the resolved configuration), "
+    f"{files.METRICS} and {files.SUMMARY_FIGURE} into the output folder, each atomically. "
+    "Everything is checked before the simulation starts. An existing non-empty output folder "
+    "is refused unless --force is given, which replaces the mmcsim outputs in it (also the "
+    "figures and exports of mmcsim plot/export) and leaves other files alone. A tripped "
+    "converter is a valid outcome (exit code 0)."
 )
 EPILOG = (
     f"examples:\n  mmcsim run                       # {DEFAULT_CASE}, Method 4, averaged model\n"
@@ -267,23 +263,9 @@ def stale_outputs(folder: Path) -> list[Path]:
 
     if not folder.is_dir():
         return []
-    stems = {*PLOT_KINDS, "compare_vertical", "compare_horizontal"}
-    out = []
-    for p in folder.iterdir():
-        if not p.is_file():
-            continue
-        n = p.name
-        if n in RUN_FILES or n in ("signals.csv", "metrics_table.csv") or n.endswith(
-                "_signals.csv"):
-            out.append(p)
-        elif p.suffix.lstrip(".") in FIGURE_FORMATS and (
-                p.stem in stems or any(p.stem.endswith("_" + k) for k in stems)):
-            out.append(p)
-        elif p.suffix in (".cfg", ".dat", ".hdr") and any(
-                (folder / (p.stem + s)).is_file() for s in (".cfg", ".dat")
-                if s != p.suffix):
-            out.append(p)
-    return out
+    present = [p for p in folder.iterdir() if p.is_file()]
+    names = {p.name for p in present}
+    return [p for p in present if files.is_output(p.name, names, PLOT_KINDS)]
 
 
 def engine_needs_compiling() -> bool | None:
@@ -447,16 +429,16 @@ def write_outputs(sc: Scenario, ds: xr.Dataset, out: Path,
             p.unlink()
     out.mkdir(parents=True, exist_ok=True)
     write_config(sc, out, signals, allow_large=allow_large)
-    Result(keep).save(out / "result.nc")
+    Result(keep).save(out / files.RESULT)
     row = {"scenario": sc.name, "method": sc.control.method, "model": sc.sim.model, **metrics}
-    write_metrics_csv(row, out / "metrics.csv")
+    write_metrics_csv(row, out / files.METRICS)
     if not args.no_figure:
         import matplotlib
 
         matplotlib.use("Agg")
         from mmcsim.plots import save_figure
 
-        save_figure(res.plot("summary"), out / "summary.png")
+        save_figure(res.plot("summary"), out / files.SUMMARY_FIGURE)
     sys.stderr.flush()
     print(f"{res.summary()} [{wall:.1f} s wall] -> {out}/", flush=True)
     if res.status not in ("completed", "tripped"):
