@@ -226,10 +226,15 @@ def about(path: str | os.PathLike) -> Iterator[None]:
     ------
     ValueError
         ``<file>: <message>`` for a ``ValueError`` or ``KeyError`` raised inside (a message
-        that names the file already is passed on unchanged).
+        that names the file already, and a refusal of the resource limits, which names the
+        export and its estimate, are passed on unchanged).
     """
+    from mmcsim.io.budget import BudgetError
+
     try:
         yield
+    except BudgetError:
+        raise
     except (ValueError, KeyError) as exc:
         msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
         if str(path) in msg:

@@ -23,6 +23,7 @@ from mmcsim.cli._common import (
     refuse_existing,
     result_labels,
 )
+from mmcsim.io import outputs as files
 
 NAME = "export"
 HELP = "export saved results as COMTRADE or CSV"
@@ -33,8 +34,8 @@ DESCRIPTION = (
     "file stem (COMTRADE) for one result, a folder for several (an existing folder or a name "
     "ending with '/' is always a folder). Existing files (also the default ones next to the "
     "result) are not overwritten without --force; exports above the size limits are refused "
-    "with their estimate unless --allow-large. COMTRADE writes <stem>.cfg, <stem>.dat and "
-    "<stem>.hdr."
+    "with their estimate unless --allow-large. COMTRADE writes "
+    + ", ".join(f"<stem>{s}" for s in files.COMTRADE_SUFFIXES) + "."
 )
 EPILOG = (
     "examples:\n"
@@ -59,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The same parser.
     """
-    p.add_argument("results", nargs="+", help="result.nc file(s)")
+    p.add_argument("results", nargs="+", help=f"{files.RESULT} file(s)")
     p.add_argument("--format", choices=("comtrade", "csv"), default="comtrade")
     p.add_argument("--rev", type=int, choices=(1999, 2013), default=2013,
                    help="COMTRADE revision (default 2013)")
@@ -139,12 +140,12 @@ def main(args: argparse.Namespace) -> int:
                                  "no metrics can be computed")
             check_signals(ds.data_vars, "metrics", str(p))
         if folder is not None:
-            target = inside(folder, "metrics_table.csv")
+            target = inside(folder, files.METRICS_TABLE)
             refuse_existing([target], args.force)
         elif args.out:
             target = out_file(args.out, args.force)
         else:
-            target = paths[0].parent / "metrics_table.csv"
+            target = paths[0].parent / files.METRICS_TABLE
             check_output_folder(target.parent, "the result's folder")
             refuse_existing([target], args.force)
         rows = []
@@ -161,52 +162,40 @@ def main(args: argparse.Namespace) -> int:
     # targets, all checked before the first file is written
     targets: list[Path] = []
     for i, (p, ds) in enumerate(zip(paths, datasets, strict=True)):
-        if args.format == "comtrade":
-            name = name_component(ds.attrs.get("scenario", "") or p.stem)
-            if folder is not None:
-                t = inside(folder, f"{labels[i]}_{name}" if labels else name)
-            elif args.out:
-                t = out_file(args.out, True)
-            else:
-                t = inside(p.parent, name)
+        name = (name_component(ds.attrs.get("scenario", "") or p.stem)
+                if args.format == "comtrade" else files.SIGNALS_CSV)
+        if folder is not None:
+            t = inside(folder, files.prefixed(labels[i] if labels else None, name))
+        elif args.out:
+            t = out_file(args.out, True)
         else:
-            if folder is not None:
-                t = inside(folder, f"{labels[i]}_signals.csv" if labels else "signals.csv")
-            elif args.out:
-                t = out_file(args.out, True)
-            else:
-                t = p.parent / "signals.csv"
+            t = inside(p.parent, name)
         targets.append(t)
-    files = [f for t in targets for f in (_stem_files(t) if args.format == "comtrade" else [t])]
+    written = [f for t in targets for f in (_stem_files(t) if args.format == "comtrade" else [t])]
     if not explicit:
         for t in {t.parent for t in targets}:
             check_output_folder(t, "the result's folder")
-    refuse_existing(files, args.force)  # as mmcsim run: nothing is overwritten without --force
+    refuse_existing(written, args.force)  # as mmcsim run: nothing is overwritten without --force
 
-    from mmcsim.io.signals import select_channels, valid_length
-    from mmcsim.studies.budget import check, estimate_export, export_samples
+    from mmcsim.io.export import prepare_export
 
     data_format = "BINARY32" if args.binary32 else "BINARY" if args.binary else "ASCII"
     fmt = data_format if args.format == "comtrade" else "CSV"
+    exports = []
     for p, ds in zip(paths, datasets, strict=True):  # every export checked before writing
         with about(p):
-            chans = select_channels(ds, args.signals)
-            n = valid_length(ds, chans)
-            t = ds["time"].values
-            ns = export_samples(float(t[0]), float(t[max(n - 1, 0)]), n, args.rate)
-        check(estimate_export(ns, len(chans), fmt), None, args.allow_large, LIFT)
-    kw = {"signals": args.signals, "rate": args.rate, "allow_large": args.allow_large,
-          "lift": LIFT}
+            exports.append(prepare_export(ds, args.signals, args.rate, fmt, args.allow_large,
+                                          lift=LIFT))
     if args.format == "comtrade":
         from mmcsim.io.comtrade import write_comtrade
 
-        for ds, stem in zip(datasets, targets, strict=True):
-            write_comtrade(ds, stem, rev=args.rev, data_format=data_format, **kw)
+        for ex, stem in zip(exports, targets, strict=True):
+            write_comtrade(ex, stem, rev=args.rev, data_format=data_format)
             for f in _stem_files(stem):  # .cfg, .dat and .hdr
                 print(f)
         return EXIT_OK
     from mmcsim.io.csv import write_signals_csv
 
-    for ds, target in zip(datasets, targets, strict=True):
-        print(write_signals_csv(ds, target, **kw))
+    for ex, target in zip(exports, targets, strict=True):
+        print(write_signals_csv(ex, target))
     return EXIT_OK

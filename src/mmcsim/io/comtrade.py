@@ -38,9 +38,10 @@ import xarray as xr
 from mmcsim import __version__
 from mmcsim._text import shown
 from mmcsim.io._atomic import atomic_path, write_text_atomic
-from mmcsim.io._chunks import n_resampled, resampled_chunks
-from mmcsim.io.dataset import CONFIG_ATTR, as_dataset, config_of
-from mmcsim.io.signals import Channel, select_channels, valid_length
+from mmcsim.io._chunks import resampled_chunks
+from mmcsim.io.dataset import CONFIG_ATTR, config_of
+from mmcsim.io.export import Export, as_export
+from mmcsim.io.signals import Channel
 
 REVISIONS = (1999, 2013)
 DATA_FORMATS = ("ASCII", "BINARY", "BINARY32")
@@ -127,7 +128,7 @@ def comtrade_paths(path: str | os.PathLike) -> tuple[Path, Path, Path]:
 
 
 def write_comtrade(
-    ds: xr.Dataset,
+    ds: xr.Dataset | Export,
     path: str | os.PathLike,
     signals: str | Sequence[str] | None = None,
     rate: float | None = None,
@@ -144,8 +145,11 @@ def write_comtrade(
 
     Parameters
     ----------
-    ds : Result or xarray.Dataset
-        A result (a :class:`~mmcsim.results.Result` or a loaded ``result.nc``).
+    ds : Result, xarray.Dataset or Export
+        A result (a :class:`~mmcsim.results.Result` or a loaded ``result.nc``), or an export
+        of one already prepared and checked (:func:`mmcsim.io.export.prepare_export` with
+        ``fmt=data_format``; it carries its signals and rate, and the size check is not
+        repeated).
     path : path-like
         File stem (``out/case``) or ``.cfg`` name; ``.cfg``, ``.dat`` and ``.hdr`` are written
         next to each other, atomically.
@@ -182,9 +186,9 @@ def write_comtrade(
     ValueError
         Unknown revision, file type or signals; a record without finite samples; a size
         above the limits (:class:`mmcsim.io.budget.BudgetError`), checked before
-        anything is computed or written.
+        anything is computed or written; ``signals`` or ``rate`` given with a prepared
+        export, or one prepared for another file type.
     """
-    ds = as_dataset(ds)
     rev = int(rev)
     if rev not in REVISIONS:
         raise ValueError(f"parameter 'rev' = {shown(rev)} is not allowed: must be one of "
@@ -196,17 +200,12 @@ def write_comtrade(
     if data_format == "BINARY32" and rev != 2013:
         raise ValueError("parameter 'data_format' = 'BINARY32' is not allowed with rev = 1999: "
                          "32-bit binary files exist from the 2013 revision on")
-    from mmcsim.io.budget import check, estimate_export
-
-    chans = select_channels(ds, signals)
-    n_ok = valid_length(ds, chans)
-    if n_ok < 1:
+    ex = as_export(ds, signals, rate, data_format, allow_large, limits, lift)
+    ds, chans, rate, n = ex.ds, ex.channels, ex.rate, ex.n_samples
+    if ex.n_recorded < 1:
         raise ValueError("the result has no finite samples to export")
-    t = np.asarray(ds["time"].values[:n_ok], float)
-    raw = np.vstack([c.values[:n_ok] for c in chans])
+    t, raw = ex.samples()
     t_rec = t - t[0]
-    n = n_resampled(t_rec, rate)
-    check(estimate_export(n, len(chans), data_format), limits, allow_large, lift)
     if data_format != "ASCII" and n > 2**32 - 1:
         raise ValueError(f"{n} samples do not fit a COMTRADE {data_format} file (32-bit "
                          "sample numbers): lower the rate")

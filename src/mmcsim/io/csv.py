@@ -13,13 +13,12 @@ import numpy as np
 import xarray as xr
 
 from mmcsim.io._atomic import atomic_path, write_text_atomic
-from mmcsim.io._chunks import n_resampled, resampled_chunks
-from mmcsim.io.dataset import as_dataset
-from mmcsim.io.signals import select_channels, valid_length
+from mmcsim.io._chunks import resampled_chunks
+from mmcsim.io.export import Export, as_export
 
 
 def write_signals_csv(
-    ds: xr.Dataset,
+    ds: xr.Dataset | Export,
     path: str | os.PathLike,
     signals: str | Sequence[str] | None = None,
     rate: float | None = None,
@@ -32,8 +31,10 @@ def write_signals_csv(
 
     Parameters
     ----------
-    ds : Result or xarray.Dataset
-        A result.
+    ds : Result, xarray.Dataset or Export
+        A result, or an export of one already prepared and checked
+        (:func:`mmcsim.io.export.prepare_export` with ``fmt="CSV"``; it carries its signals
+        and rate, and the size check is not repeated).
     path : path-like
         Target ``.csv`` file (written atomically).
     signals : str or sequence of str, optional
@@ -58,20 +59,15 @@ def write_signals_csv(
     Raises
     ------
     ValueError
-        Unknown signals, a bad rate, or a size above the limits (checked before writing).
+        Unknown signals, a bad rate, or a size above the limits (checked before writing);
+        ``signals`` or ``rate`` given with a prepared export.
     """
-    ds = as_dataset(ds)
-    from mmcsim.io.budget import check, estimate_export
-
-    chans = select_channels(ds, signals)
-    n = valid_length(ds, chans)
-    t = np.asarray(ds["time"].values[:n], float)
-    raw = np.vstack([c.values[:n] for c in chans])
-    check(estimate_export(n_resampled(t, rate), len(chans), "CSV"), limits, allow_large, lift)
+    ex = as_export(ds, signals, rate, "CSV", allow_large, limits, lift)
+    t, raw = ex.samples()
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
         w = _csv.writer(fh, lineterminator="\n")
-        w.writerow(["time [s]"] + [f"{c.name} [{c.unit}]" for c in chans])
-        for _, tt, vals in resampled_chunks(t, raw, rate):
+        w.writerow(["time [s]"] + [f"{c.name} [{c.unit}]" for c in ex.channels])
+        for _, tt, vals in resampled_chunks(t, raw, ex.rate):
             w.writerows([format(tt[i], float_format)] + [format(v, float_format)
                                                          for v in vals[:, i]]
                         for i in range(tt.size))
