@@ -10,15 +10,6 @@ import pytest
 from mmcsim import cli
 from mmcsim.studies.paper import paper_scenario
 
-SHORT = ["--set", "sim.t_end=0.06", "--set", "fault.t_start=0.02", "--set", "fault.t_clear=0.04"]
-
-
-@pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("res") / "case"
-    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"]) == 0
-    return out / "result.nc"
-
 
 def _no_work(*a, **k):
     raise AssertionError("the work started: a refusal must come before any simulation or "
@@ -119,6 +110,33 @@ def test_export_at_1e9_hz_is_refused_quickly(result, tmp_path, capsys, monkeypat
     assert not list(tmp_path.iterdir())
     _quick_refusal(["export", str(result), "--format", "csv", "--rate", "1e9", "--out",
                     str(tmp_path / "x.csv")], capsys, "CSV export")
+
+
+@pytest.mark.parametrize("fmt", ["comtrade", "csv"])
+def test_export_chooses_and_checks_each_export_once(result, tmp_path, monkeypatch, fmt):
+    """``mmcsim export`` of two results: every export's channels are chosen and its size is
+    checked once (all before the first file is written), and the writers use what was
+    prepared."""
+    import shutil
+
+    import mmcsim.io.export as export
+
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(result, other / "result.nc")
+    calls = {"select": 0, "check": 0}
+
+    def counted(name, fn):
+        def wrapper(*a, **k):
+            calls[name] += 1
+            return fn(*a, **k)
+        return wrapper
+
+    monkeypatch.setattr(export, "select_channels", counted("select", export.select_channels))
+    monkeypatch.setattr(export, "check", counted("check", export.check))
+    assert cli.main(["export", str(result), str(other / "result.nc"), "--format", fmt,
+                     "--signals", "u_g,i_dc", "--out", str(tmp_path / "x") + "/"]) == 0
+    assert calls == {"select": 2, "check": 2}
 
 
 @pytest.mark.parametrize("fmt", ["ASCII", "BINARY", "BINARY32"])

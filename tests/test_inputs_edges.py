@@ -27,7 +27,6 @@ from hypothesis import strategies as st  # noqa: E402
 from mmcsim import cli  # noqa: E402
 from mmcsim._text import LINE_MAX_CHARS  # noqa: E402
 
-SHORT = ["--set", "sim.t_end=0.06", "--set", "fault.t_start=0.02", "--set", "fault.t_clear=0.04"]
 #: For property tests that use function-scoped fixtures (capsys): each example reads what it
 #: printed, so the fixture's sharing between examples is harmless.
 SHARED_OK = [HealthCheck.function_scoped_fixture]
@@ -44,13 +43,6 @@ def refused(capsys, argv, *needles) -> str:
     for n in needles:
         assert n in err, (n, err)
     return err
-
-
-@pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("res") / "case"
-    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"]) == 0
-    return out / "result.nc"
 
 
 @pytest.fixture(scope="module")

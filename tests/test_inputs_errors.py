@@ -30,13 +30,6 @@ def one_line(capsys, code, argv):
     return err
 
 
-@pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("res") / "case"
-    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"]) == 0
-    return out / "result.nc"
-
-
 @pytest.mark.parametrize(("setting", "needles"), [
     ("params.N=100000", ["infeasible", "params.N"]),
     ("params.N=1e20", ["'params.N' = 1e+20", "integer"]),

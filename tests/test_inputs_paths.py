@@ -28,13 +28,6 @@ def files_under(root: Path) -> set[Path]:
     return {p for p in root.rglob("*") if p.is_file()}
 
 
-@pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("res") / "case"
-    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"]) == 0
-    return out / "result.nc"
-
-
 # --- class 2: names become paths ------------------------------------------------------------
 @pytest.mark.parametrize("name", ["../../x", "/tmp/abs_name", "a/b", "..", ".hidden", "",
                                   "x" * (NAME_MAX_CHARS + 1), "nul\x00byte", "tab\tname"])
