@@ -188,6 +188,36 @@ def test_comparison_on_averaged_model_robust_claims(tmp_path):
         assert col in header
 
 
+def test_reproduce_figures_read_each_stored_run_once(result, tmp_path, monkeypatch):
+    """draw_all reads every stored run once, however many figures draw it (energy, U_diff^0DC
+    and power balance of ac_C; energy, U_diff^0DC and waveforms of internal_C)."""
+    import shutil
+
+    import mmcsim.studies.figures as figures
+
+    rows = []
+    for scen in ("ac_C", "internal_C"):
+        for m in (0, 1, 2, 3, 4):
+            f = tmp_path / f"{scen}_m{m}.nc"
+            shutil.copy(result, f)
+            rows.append({"scenario": scen, "method": m, "file": str(f), "sim_outcome": "survives",
+                         "tripped": False, "trip_time_s": math.nan,
+                         "trip_after_fault_s": math.nan, "trip_cause": ""})
+    reads: dict[str, int] = {}
+    load = figures.load_result
+
+    def counted(path):
+        reads[str(path)] = reads.get(str(path), 0) + 1
+        return load(path)
+
+    monkeypatch.setattr(figures, "load_result", counted)
+    figs = figures.draw_all(rows, tmp_path, "short")
+    assert sorted(figs) == sorted(["fig:energy_ACsing", "fig:Udiff_0DC_ACsing",
+                                   "fig:power_balance", "fig:energy_internal",
+                                   "fig:Udiff_0_INTsing", "fig:internal_waveforms"])
+    assert reads == {r["file"]: 1 for r in rows}
+
+
 def test_scenario_validation_names_the_key():
     with pytest.raises(ValueError, match="metod"):
         scenario_from_dict({"control": {"metod": 2}})

@@ -1,7 +1,8 @@
 """Figures of the paper's comparison, named after their LaTeX labels.
 
 Each function reads the stored runs (netCDF) and returns a matplotlib figure; nothing here calls
-``plt.show()``. :func:`draw_all` writes every figure into the output folder.
+``plt.show()``. :func:`draw_all` writes every figure into the output folder, reading each stored
+run once (:class:`StoredRuns`).
 """
 
 from __future__ import annotations
@@ -22,11 +23,62 @@ from mmcsim.studies.paper import SAG_LETTERS, TIMINGS
 PHASE_COLORS = (_PHASE["a"], _PHASE["b"], _PHASE["c"])
 
 
-def _load(rows: list[dict], scenario: str, method: int) -> xr.Dataset | None:
-    for r in rows:
-        if r["scenario"] == scenario and r["method"] == method and "file" in r:
-            return load_result(r["file"])
-    return None
+class StoredRuns:
+    """The rows of the comparison and their stored runs, each netCDF file read at most once.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of the comparison (``mmcsim reproduce``): ``scenario``, ``method`` and, for a run
+        that was saved, ``file`` (its netCDF result).
+    """
+
+    def __init__(self, rows: list[dict]) -> None:
+        self.rows = list(rows)
+        self._loaded: dict[str, xr.Dataset] = {}
+
+    def row(self, scenario: str, method: int | str) -> dict | None:
+        """The row of one cell, None if it was not run.
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name.
+        method : int or str
+            Method spec.
+
+        Returns
+        -------
+        dict or None
+        """
+        return next((r for r in self.rows if r["scenario"] == scenario and r["method"] == method),
+                    None)
+
+    def dataset(self, scenario: str, method: int | str) -> xr.Dataset | None:
+        """The stored run of one cell (read on first use, then kept), None if none was saved.
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name.
+        method : int or str
+            Method spec.
+
+        Returns
+        -------
+        xarray.Dataset or None
+        """
+        r = self.row(scenario, method)
+        if r is None or "file" not in r:
+            return None
+        path = str(r["file"])
+        if path not in self._loaded:
+            self._loaded[path] = load_result(path)
+        return self._loaded[path]
+
+
+def _stored(rows: list[dict] | StoredRuns) -> StoredRuns:
+    return rows if isinstance(rows, StoredRuns) else StoredRuns(rows)
 
 
 def _pu(ds: xr.Dataset) -> dict:
@@ -44,9 +96,10 @@ def energy_figure(rows: list[dict], scenario: str, timing: str, title: str) -> p
 
     Parameters
     ----------
-    rows : list of dict
+    rows : list of dict or StoredRuns
         Rows of the comparison (``mmcsim reproduce``): ``scenario``, ``method`` and, for a run
-        that was saved, ``file`` (its netCDF result).
+        that was saved, ``file`` (its netCDF result); or :class:`StoredRuns` over them, whose
+        runs are read once for all the figures drawn from it.
     scenario : str
         Scenario name of the runs to draw.
     timing : {"short", "paper"}
@@ -58,12 +111,13 @@ def energy_figure(rows: list[dict], scenario: str, timing: str, title: str) -> p
     -------
     matplotlib.figure.Figure
     """
+    runs = _stored(rows)
     ts, tc, te = TIMINGS[timing]
-    methods = sorted({r["method"] for r in rows if r["scenario"] == scenario})
+    methods = sorted({r["method"] for r in runs.rows if r["scenario"] == scenario})
     fig, axes = plt.subplots(len(methods), 1, figsize=(7.5, 1.6 * len(methods) + 0.6),
                              sharex=True, squeeze=False)
     for ax, m in zip(axes[:, 0], methods, strict=True):
-        ds = _load(rows, scenario, m)
+        ds = runs.dataset(scenario, m)
         _shade(ax, ts, tc)
         if ds is None:
             continue
@@ -71,7 +125,7 @@ def energy_figure(rows: list[dict], scenario: str, timing: str, title: str) -> p
         for k in range(3):
             ax.plot(ds.time, ds["E_ul_f"].values[:, k] / b["E"], color=PHASE_COLORS[k], lw=1,
                     label=f"$E_{{u\\to l}}^{'abc'[k]}$")
-        r = next(r for r in rows if r["scenario"] == scenario and r["method"] == m)
+        r = runs.row(scenario, m)
         txt = f"Method {m}: {r['sim_outcome']}"
         if r["tripped"]:
             ax.axvline(r["trip_time_s"], color="k", ls="--", lw=0.8)
@@ -93,9 +147,10 @@ def u0_figure(rows: list[dict], scenario: str, timing: str, title: str) -> plt.F
 
     Parameters
     ----------
-    rows : list of dict
+    rows : list of dict or StoredRuns
         Rows of the comparison (``mmcsim reproduce``): ``scenario``, ``method`` and, for a run
-        that was saved, ``file`` (its netCDF result).
+        that was saved, ``file`` (its netCDF result); or :class:`StoredRuns` over them, whose
+        runs are read once for all the figures drawn from it.
     scenario : str
         Scenario name of the runs to draw.
     timing : {"short", "paper"}
@@ -107,11 +162,12 @@ def u0_figure(rows: list[dict], scenario: str, timing: str, title: str) -> plt.F
     -------
     matplotlib.figure.Figure
     """
+    runs = _stored(rows)
     ts, tc, te = TIMINGS[timing]
     fig, ax = plt.subplots(figsize=(7.5, 3.2))
     _shade(ax, ts, tc)
     for m in (1, 2, 3, 4):
-        ds = _load(rows, scenario, m)
+        ds = runs.dataset(scenario, m)
         if ds is None:
             continue
         ax.plot(ds.time, ds["U0dc"].values / 1e3, lw=1, label=f"Method {m}")
@@ -132,9 +188,10 @@ def power_balance_figure(rows: list[dict], scenario: str, method: int, timing: s
 
     Parameters
     ----------
-    rows : list of dict
+    rows : list of dict or StoredRuns
         Rows of the comparison (``mmcsim reproduce``): ``scenario``, ``method`` and, for a run
-        that was saved, ``file`` (its netCDF result).
+        that was saved, ``file`` (its netCDF result); or :class:`StoredRuns` over them, whose
+        runs are read once for all the figures drawn from it.
     scenario : str
         Scenario name of the run to draw.
     method : int
@@ -149,7 +206,7 @@ def power_balance_figure(rows: list[dict], scenario: str, method: int, timing: s
     from mmcsim.refcalc.vertical import delivered_power
 
     ts, tc, te = TIMINGS[timing]
-    ds = _load(rows, scenario, method)
+    ds = _stored(rows).dataset(scenario, method)
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 6), sharex=True)
     if ds is None:
         return fig
@@ -193,9 +250,10 @@ def waveform_figure(rows: list[dict], scenario: str, method: int, timing: str, t
 
     Parameters
     ----------
-    rows : list of dict
+    rows : list of dict or StoredRuns
         Rows of the comparison (``mmcsim reproduce``): ``scenario``, ``method`` and, for a run
-        that was saved, ``file`` (its netCDF result).
+        that was saved, ``file`` (its netCDF result); or :class:`StoredRuns` over them, whose
+        runs are read once for all the figures drawn from it.
     scenario : str
         Scenario name of the run to draw.
     method : int
@@ -210,7 +268,7 @@ def waveform_figure(rows: list[dict], scenario: str, method: int, timing: str, t
     matplotlib.figure.Figure
     """
     ts, tc, te = TIMINGS[timing]
-    ds = _load(rows, scenario, method)
+    ds = _stored(rows).dataset(scenario, method)
     fig, axes = plt.subplots(5, 2, figsize=(10, 9), sharex="col")
     if ds is None:
         return fig
@@ -275,19 +333,25 @@ def draw_all(rows: list[dict], out: Path, timing: str) -> dict[str, str]:
         plt.close(fig)
         figs[label] = str(path)
 
+    def stored(scenario: str) -> StoredRuns:
+        # one scenario's runs, read once for all its figures and let go after them
+        return StoredRuns([r for r in rows if r["scenario"] == scenario])
+
     if "ac_C" in have:
-        save("fig:energy_ACsing", energy_figure(rows, "ac_C", timing,
+        runs = stored("ac_C")
+        save("fig:energy_ACsing", energy_figure(runs, "ac_C", timing,
                                                 "Energy mismatch, AC-grid singular sag C"))
-        save("fig:Udiff_0DC_ACsing", u0_figure(rows, "ac_C", timing,
+        save("fig:Udiff_0DC_ACsing", u0_figure(runs, "ac_C", timing,
                                                "U_diff^0DC, AC-grid singular sag C"))
-        save("fig:power_balance", power_balance_figure(rows, "ac_C", 4, timing))
+        save("fig:power_balance", power_balance_figure(runs, "ac_C", 4, timing))
     if "internal_C" in have:
-        save("fig:energy_internal", energy_figure(rows, "internal_C", timing,
+        runs = stored("internal_C")
+        save("fig:energy_internal", energy_figure(runs, "internal_C", timing,
                                                   "Energy mismatch, internal singular sag C"))
-        save("fig:Udiff_0_INTsing", u0_figure(rows, "internal_C", timing,
+        save("fig:Udiff_0_INTsing", u0_figure(runs, "internal_C", timing,
                                               "U_diff^0DC, internal singular sag C"))
         save("fig:internal_waveforms", waveform_figure(
-            rows, "internal_C", 4, timing, "Internal singular sag C, Method 4"))
+            runs, "internal_C", 4, timing, "Internal singular sag C, Method 4"))
     for x in SAG_LETTERS[1:]:
         if f"ac_{x}" in have:
             save(f"fig:energy_AC_{x}", energy_figure(
@@ -299,8 +363,9 @@ def draw_all(rows: list[dict], out: Path, timing: str) -> dict[str, str]:
     for dev, lab in (("dev5", "5"), ("dev10", "10")):
         name = f"internal_D_{dev}"
         if name in have:
+            runs = stored(name)
             save(f"fig:internal_waveforms_error{lab}", waveform_figure(
-                rows, name, 4, timing, f"Internal singular D, +-{lab} % arm impedances, M4"))
+                runs, name, 4, timing, f"Internal singular D, +-{lab} % arm impedances, M4"))
             save(f"fig:energy_{lab}e", energy_figure(
-                rows, name, timing, f"Energy mismatch, +-{lab} % arm impedances"))
+                runs, name, timing, f"Energy mismatch, +-{lab} % arm impedances"))
     return figs
