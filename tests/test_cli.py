@@ -321,3 +321,35 @@ def test_score_passes_its_run_options_on(monkeypatch, tmp_path):
           "tcp://127.0.0.1:1", "--allow-large", "--netcdf", "-q"])
     assert seen["scheduler"] == "tcp://127.0.0.1:1" and seen["backend"] == "dask"
     assert seen["allow_large"] is True and seen["netcdf"] is True
+
+
+@pytest.mark.parametrize(("argv", "flag"), [
+    (["reproduce", "--methods", "4, 7"], "--methods"),
+    (["map", "--preset", "sequence", "--methods", "4, 7"], "--methods"),
+    (["score", "4", "--against", "4, 7"], "--against"),
+])
+def test_method_lists_are_read_by_one_parser(argv, flag, tmp_path, capsys, monkeypatch):
+    """Every option that lists methods reads them alike and refuses a bad item before any
+    work with the same message; the list the bench receives is the parsed one."""
+    import mmcsim.sweep.score as score_mod
+
+    monkeypatch.setattr(score_mod, "score", lambda *a, **k: pytest.fail("the work started"))
+    assert cli.main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"parameter '{flag}' = '4, 7' is not allowed: give a comma-separated list" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_score_reads_its_method_lists(monkeypatch, tmp_path):
+    import mmcsim.sweep.score as score_mod
+
+    seen = {}
+
+    def fake(methods, out, against, **kw):
+        seen.update(methods=methods, against=against, scenarios=kw["scenarios"])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(score_mod, "score", fake)
+    cli.main(["score", "5", "--against", " 0,4,,", "--scenarios", "ac_C, internal_D", "--out",
+              str(tmp_path / "s"), "-q"])
+    assert seen == {"methods": [5], "against": [0, 4], "scenarios": ["ac_C", "internal_D"]}

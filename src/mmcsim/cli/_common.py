@@ -107,6 +107,76 @@ def add_allow_large(p: argparse.ArgumentParser) -> None:
                         "printed instead of refusing)")
 
 
+def parse_methods(text: str, flag: str) -> tuple[int | str, ...]:
+    """A comma-separated list of methods on the command line, e.g. ``--methods 0,4,pkg.mod:fn``.
+
+    The one parser of every option that lists methods (``reproduce --methods``, ``map
+    --methods``, ``score --against``).
+
+    Parameters
+    ----------
+    text : str
+        The option's value: built-in numbers and import paths ``package.module:function``,
+        separated by commas (spaces around them and empty items are passed over).
+    flag : str
+        The option, for the message (``--methods``).
+
+    Returns
+    -------
+    tuple of int or str
+        The canonical specs (:func:`mmcsim.methods.method_spec`), in the given order.
+
+    Raises
+    ------
+    ValueError
+        For an empty list or an item that names no method.
+    """
+    from mmcsim.methods import method_spec
+
+    items = [x.strip() for x in str(text).split(",") if x.strip()]
+    if not items:
+        raise ValueError(f"parameter '{flag}' = {shown(text)} is not allowed: name at least one "
+                         "method")
+    out = []
+    for x in items:
+        try:
+            out.append(method_spec(x))
+        except ValueError as exc:
+            raise ValueError(f"parameter '{flag}' = {shown(text)} is not allowed: give a "
+                             f"comma-separated list of 0-6 and import paths ({exc})") from None
+    return tuple(out)
+
+
+def parse_scenarios(text: str | None, allowed: tuple[str, ...]) -> list[str] | None:
+    """A comma-separated subset of built-in scenarios, ``--scenarios ac_C,internal_C``.
+
+    Parameters
+    ----------
+    text : str or None
+        The option's value (None: not given).
+    allowed : tuple of str
+        The scenarios the command runs.
+
+    Returns
+    -------
+    list of str or None
+        The scenarios in the given order, None if the option was not given.
+
+    Raises
+    ------
+    ValueError
+        Naming the first scenario that is not allowed.
+    """
+    if not text:
+        return None
+    names = [x.strip() for x in text.split(",")]
+    for x in names:
+        if x not in allowed:
+            raise ValueError(f"parameter '--scenarios' contains {shown(x)}: allowed are "
+                             f"{', '.join(allowed)}")
+    return names
+
+
 def is_folder_arg(text: str) -> bool:
     """Whether ``--out`` names a folder: it ends with a separator or is an existing folder.
 

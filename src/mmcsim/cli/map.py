@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK
+from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK, parse_methods
 from mmcsim.cli.sweep import add_run_options, check_run_options, execute
 
 NAME = "map"
@@ -82,12 +82,7 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.sweep.study import preset_study
 
     check_run_options(args)
-    from mmcsim.methods import method_spec
-
-    methods = tuple(method_spec(m.strip()) for m in str(args.methods).split(",") if m.strip())
-    if not methods:
-        raise ValueError(f"parameter '--methods' = {args.methods!r} is not allowed: name at "
-                         "least one method")
+    methods = parse_methods(args.methods, "--methods")
     if args.preset is None and str(args.methods) != "0,1,2,3,4,5":
         raise ValueError("parameter '--methods' is allowed with --preset only (a sweep "
                          "folder's methods are in its study)")

@@ -7,7 +7,14 @@ import sys
 import time
 
 from mmcsim._text import shown
-from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_FAILED, EXIT_OK, add_allow_large
+from mmcsim.cli._common import (
+    EXIT_CODES_HELP,
+    EXIT_FAILED,
+    EXIT_OK,
+    add_allow_large,
+    parse_methods,
+    parse_scenarios,
+)
 
 NAME = "reproduce"
 HELP = "run the paper's case studies (Methods 0-4, and Method 5) and write the comparison report"
@@ -91,23 +98,11 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.cli.sweep import check_run_options
     from mmcsim.config import parse_set_overrides
     from mmcsim.io.paths import check_output_folder
-    from mmcsim.methods import method_spec
     from mmcsim.studies.paper import PAPER_SCENARIOS
     from mmcsim.studies.reproduce import reproduce
 
-    methods = []
-    for x in str(args.methods).split(","):
-        try:
-            methods.append(method_spec(x.strip()))
-        except ValueError as exc:
-            raise ValueError(f"parameter '--methods' = {shown(args.methods)} is not allowed: give "
-                             f"a comma-separated list of 0-6 and import paths ({exc})") \
-                from None
-    scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
-    for x in scen or []:
-        if x not in PAPER_SCENARIOS:
-            raise ValueError(f"parameter '--scenarios' contains {shown(x)}: allowed are "
-                             f"{', '.join(PAPER_SCENARIOS)}")
+    methods = parse_methods(args.methods, "--methods")
+    scen = parse_scenarios(args.scenarios, PAPER_SCENARIOS)
     check_run_options(args)
     overrides = parse_set_overrides(args.set)
     top = sorted(k for k, v in overrides.items() if not isinstance(v, dict))

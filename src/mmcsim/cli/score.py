@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK
+from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK, parse_methods, parse_scenarios
 
 NAME = "score"
 HELP = "put a reference method through the standard cases and maps (a scorecard)"
@@ -69,20 +69,16 @@ def main(args: argparse.Namespace) -> int:
     """
     from mmcsim.cli.sweep import check_run_options
     from mmcsim.io.paths import check_output_folder, name_component
-    from mmcsim.methods import method_label, method_spec
+    from mmcsim.methods import method_label
     from mmcsim.studies.paper import PAPER_SCENARIOS
     from mmcsim.sweep.score import score
 
     check_run_options(args)
     if args.scheduler is not None:
         args.backend = "dask"
-    methods = [method_spec(m) for m in args.methods]
-    against = [method_spec(m.strip()) for m in str(args.against).split(",") if m.strip()]
-    scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
-    for x in scen or []:
-        if x not in PAPER_SCENARIOS or x == "rated":
-            raise ValueError(f"parameter '--scenarios' contains {x!r}: allowed are "
-                             f"{', '.join(s for s in PAPER_SCENARIOS if s != 'rated')}")
+    methods = [spec for m in args.methods for spec in parse_methods(m, "METHOD")]
+    against = list(parse_methods(args.against, "--against"))
+    scen = parse_scenarios(args.scenarios, tuple(s for s in PAPER_SCENARIOS if s != "rated"))
     folder = args.out or name_component("score_" + "_".join(method_label(m) for m in methods))
     out = check_output_folder(folder)
     if (out / "score.json").exists() and not args.resume:
