@@ -101,7 +101,7 @@ def main(argv=None) -> None:
     print("== inception-trip clusters (>= 3 of Methods 0, 1, 2, 4 within 5 ms)")
     for tag in ("fixed", "default"):
         df = cmp[tag]
-        trips = {sc: {int(r.method): (r.trip_after_fault_s if r.sim_outcome == "trip"
+        trips = {sc: {int(r.method): (r.trip_after_fault_s if r.sim_outcome == "trips"
                                       else np.nan) for r in g.itertuples()}
                  for sc, g in df.groupby("scenario")}
         print(f"  cases, {tag}: {trip_clusters(trips)}")
@@ -156,8 +156,8 @@ def main(argv=None) -> None:
     m4 = [s for s in df.scenario.unique() if s.startswith("internal") or s.startswith("ac_")]
     print("== headline claims, default limiter")
     for m in (4, 5):
-        print(f"  Method {m} rides through:", sum(cell[(s, m)].sim_outcome != "trip" for s in m4),
-              "of", len(m4), "; recovers:", sum(cell[(s, m)].sim_outcome == "survive" for s in m4))
+        print(f"  Method {m} rides through:", sum(cell[(s, m)].sim_outcome != "trips" for s in m4),
+              "of", len(m4), "; recovers:", sum(cell[(s, m)].sim_outcome == "survives" for s in m4))
     print("  Method 0 in AC-grid C-F:", {s: cell[(s, 0)].sim_outcome for s in
                                          ("ac_C", "ac_D", "ac_E", "ac_F")})
     print("  Method 2 in internal C-G:", {s: cell[(s, 2)].sim_outcome for s in

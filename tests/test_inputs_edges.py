@@ -298,7 +298,8 @@ def test_a_damaged_sweep_table_is_refused_naming_file_and_line(kind, row, word, 
     against the study's grid before a map is drawn."""
     import re
 
-    from mmcsim.sweep.runner import OUTCOMES, check_sweep_folder
+    from mmcsim.results.outcomes import OUTCOMES
+    from mmcsim.sweep.runner import check_sweep_folder
 
     if word in OUTCOMES or word.lower() in ("nan", "inf", "infinity"):
         word += "x"  # a known outcome, or a number

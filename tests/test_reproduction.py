@@ -50,7 +50,7 @@ def test_averaged_outcomes_match_the_committed_submodule_table(tmp_path):
         c = ref[key]
         assert r["sim_outcome"] == c["sim_outcome"], key
         assert (r["paper_outcome"] or "") == c["paper_outcome"], key
-        if r["sim_outcome"] == "trip":
+        if r["sim_outcome"] == "trips":
             n_trip += 1
             assert r["trip_cause"] == c["trip_cause"], key
             dt = abs(r["trip_after_fault_s"] - float(c["trip_after_fault_s"]))
@@ -58,7 +58,7 @@ def test_averaged_outcomes_match_the_committed_submodule_table(tmp_path):
     assert n_trip == 2
     assert sum(r["outcome_agrees"] is True for r in rows) == 21
     # Method 5 is no paper claim and rides through every case
-    assert all(r["outcome_agrees"] is None and r["sim_outcome"] != "trip"
+    assert all(r["outcome_agrees"] is None and r["sim_outcome"] != "trips"
                for r in rows if r["method"] == 5)
 
 

@@ -21,29 +21,46 @@ def test_every_comparison_cell_is_claimed_once_or_more():
 
 
 def _m(outcome, t_trip=math.nan):
-    return {"status": "tripped" if outcome == "trip" else "completed",
-            "tripped": outcome == "trip", "trip_time_s": t_trip,
-            "sustained_drift": outcome == "drift"}
+    return {"status": "tripped" if outcome == "trips" else "completed",
+            "tripped": outcome == "trips", "trip_time_s": t_trip,
+            "sustained_drift": outcome == "drifts"}
+
+
+def test_the_paper_outcome_of_every_claimed_cell_satisfies_its_claims():
+    """The two encodings of Section VI agree: each claimed cell's reported outcome
+    (studies.outcomes, the comparison's reading) shows what every claim on it asserts."""
+    from mmcsim.studies.outcomes import paper_outcome
+
+    t0 = 0.5
+    for cl in CLAIMS:
+        for scen, m in cl.cells:
+            ref = paper_outcome(scen, m)
+            assert ref is not None, (cl.key, scen, m)
+            lo, hi = ref.trip_window_s or (0.25, 0.25)  # a trip inside the reported window
+            metrics = {**_m(ref.outcome, t0 + 0.5 * (lo + hi)), "scenario": scen, "method": m}
+            assert cl.cell_holds(metrics, t0), (cl.key, scen, m, ref.outcome)
+            if cl.outcome == "trips":  # the same reported window
+                assert ref.trip_window_s == cl.trip_window_s, (cl.key, scen, m)
 
 
 def test_a_claim_holds_only_when_every_cell_shows_its_outcome():
-    rows = [{"scenario": s, "method": 0, **_m("trip", 0.7)} for s in ("ac_C", "ac_D", "ac_E")]
-    rows.append({"scenario": "ac_F", "method": 0, **_m("survive")})
+    rows = [{"scenario": s, "method": 0, **_m("trips", 0.7)} for s in ("ac_C", "ac_D", "ac_E")]
+    rows.append({"scenario": "ac_F", "method": 0, **_m("survives")})
     t = claim_table(rows, 0.5)["m0_trips_ac_CF"]
     assert t == {"holds": False, "cells_holding": 3, "cells": 4, "failing": ["ac_F/m0"]}
-    rows[-1].update(_m("trip", 0.9))
+    rows[-1].update(_m("trips", 0.9))
     assert claim_table(rows, 0.5)["m0_trips_ac_CF"]["holds"] is True
     # a missing cell: not judged
     assert claim_table(rows[:2], 0.5)["m0_trips_ac_CF"]["holds"] is None
 
 
 def test_trip_window_and_ride():
-    m2 = [{"scenario": f"internal_{x}", "method": 2, **_m("trip", 0.5 + 0.05)} for x in "CDEFG"]
+    m2 = [{"scenario": f"internal_{x}", "method": 2, **_m("trips", 0.5 + 0.05)} for x in "CDEFG"]
     assert claim_table(m2, 0.5)["m2_trips_internal_100ms"]["holds"] is True
     m2[0].update(trip_time_s=0.5 + 0.15)  # 150 ms after inception: outside the window
     t = claim_table(m2, 0.5)["m2_trips_internal_100ms"]
     assert t["holds"] is False and t["failing"] == ["internal_C/m2"]
-    ride = [{"scenario": f"internal_{x}", "method": 0, **_m("drift")} for x in "CDEFG"]
+    ride = [{"scenario": f"internal_{x}", "method": 0, **_m("drifts")} for x in "CDEFG"]
     assert claim_table(ride, 0.5)["m0_manages_internal"]["holds"] is True  # drift = rides
 
 
@@ -144,7 +161,7 @@ def test_the_paper_reports_nothing_for_method_5():
 
     for s, _ in run_matrix(None):
         assert paper_outcome(s, 5) is None
-        assert agreement(_m("trip", 0.6), s, 5, 0.5)["outcome_agrees"] is None
+        assert agreement(_m("trips", 0.6), s, 5, 0.5)["outcome_agrees"] is None
 
 
 def test_cli_robustness_writes_the_claims_table(tmp_path, capsys):

@@ -12,8 +12,9 @@ import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mmcsim.results.outcomes import run_outcome
 from mmcsim.studies import FaultSpec, paper_scenario, run_metrics, scenario_from_dict
-from mmcsim.studies.outcomes import agreement, paper_outcome, simulated_outcome
+from mmcsim.studies.outcomes import agreement, paper_outcome
 from mmcsim.studies.reproduce import reproduce
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -128,34 +129,20 @@ def test_random_sags_end_with_an_outcome(fault, method):
     good = ds.time.values <= stop
     for v in ("i_arm", "v_sum", "E_ul_f", "U0dc", "I_sum_pos_re"):
         assert np.all(np.isfinite(ds[v].values[good])), v
-    # a trip is reported as one exactly when the run tripped (the drift/survive split is
-    # checked by hand in test_simulated_outcome_by_hand)
-    assert simulated_outcome(m) in ("trip", "drift", "survive")
-    assert (simulated_outcome(m) == "trip") == (m["status"] == "tripped")
-
-
-def test_simulated_outcome_by_hand():
-    """simulated_outcome on hand-built metrics: a trip wins over a drift, a drift needs a
-    completed run, anything but completed/tripped is an error."""
-    tripped = {"status": "tripped", "tripped": True, "sustained_drift": True}
-    assert simulated_outcome(tripped) == "trip"
-    drift = {"status": "completed", "tripped": False, "sustained_drift": True}
-    assert simulated_outcome(drift) == "drift"
-    calm = {"status": "completed", "tripped": False, "sustained_drift": False}
-    assert simulated_outcome(calm) == "survive"
-    bound = {"status": "numerical or physical bound violated", "tripped": False,
-             "sustained_drift": False}
-    assert simulated_outcome(bound) == "error"
+    # a trip is reported as one exactly when the run tripped (the drift/survives split is
+    # checked by hand in test_sweep.py::test_outcome_classification_by_hand)
+    assert run_outcome(m) in ("trips", "drifts", "survives")
+    assert (run_outcome(m) == "trips") == (m["status"] == "tripped")
 
 
 def test_paper_outcome_encoding():
-    assert paper_outcome("ac_C", 0).outcome == "trip"
-    assert paper_outcome("ac_G", 0).outcome == "drift"
-    assert paper_outcome("ac_E", 1).outcome == "drift"
-    assert paper_outcome("ac_D", 3).outcome == "survive"
+    assert paper_outcome("ac_C", 0).outcome == "trips"
+    assert paper_outcome("ac_G", 0).outcome == "drifts"
+    assert paper_outcome("ac_E", 1).outcome == "drifts"
+    assert paper_outcome("ac_D", 3).outcome == "survives"
     assert paper_outcome("internal_C", 2).trip_window_s == (0.0, 0.1)
     assert paper_outcome("internal_F", 3).trip_window_s == (1.0, 1.5)
-    assert paper_outcome("internal_E", 4).outcome == "survive"
+    assert paper_outcome("internal_E", 4).outcome == "survives"
     assert paper_outcome("internal_D_dev5", 2) is None
     m = {"status": "tripped", "tripped": True, "trip_time_s": 0.55, "sustained_drift": False}
     a = agreement(m, "internal_C", 2, 0.5)
@@ -165,20 +152,33 @@ def test_paper_outcome_encoding():
 
 
 def test_comparison_on_averaged_model_robust_claims(tmp_path):
-    """Integration: the comparison on the arm-averaged model, default (headroom) limiter.
+    """Integration: the comparison on the arm-averaged model, default (headroom) limiter, short
+    timing (fault at 0.5 s, cleared at 2.0 s); each cell's outcome and why.
 
-    Method 4 rides through the AC-grid singular sag C (and recovers) and the internal singular
-    sag C; Method 0 does not balance in AC-grid C and Method 2 does not balance in internal C
-    (with the headroom limiter that shows as a sustained drift rather than a trip,
-    ``docs/transients.md``). (Short timing: fault at 0.5 s, cleared at 2.0 s.)
+    - ac_C, Method 0 drifts: the sag is Method 0's singular set, so its AC additive currents
+      cannot move the vertical offset of the inception; the headroom limiter does not admit the
+      currents that trip it with the fixed limit (``docs/transients.md`` 2.4). Measured drift
+      at clearance 0.175 E_arm,n, 3.5x the 0.05 threshold.
+    - internal_C, Method 2 drifts: internal sags are Method 2's singular set. Measured 0.142.
+    - internal_C, Method 4 drifts: the damped rule attenuates the weak direction of its matrix,
+      the one that corrects phase a's offset (``docs/transients.md`` 7). Measured 0.099.
+    - ac_C, Method 4 is at the boundary of drifts and survives: it holds a phase-b offset of
+      0.10 E_arm,n through the fault with its references at the limit (the vertical
+      integrators hold while limited) and corrects most of it in a release at 1.8 s, inside
+      the 0.2-s window of the drift figure, which measures 0.0496 against 0.05 (0.025 per
+      submodule). The test takes the quantities instead: it completes without a trip and
+      recovers after clearance within the 2 % settling time of the vertical loops
+      (f_n = 5 Hz, zeta = 0.707: 3.9 / (zeta omega_n) = 0.18 s; measured 0.099 s).
     """
     rows = reproduce(tmp_path, model="averaged", scenarios=["ac_C", "internal_C"],
                      methods=(0, 2, 4), jobs=2, progress=False, figures=True)
     cell = {(r["scenario"], r["method"]): r for r in rows}
-    assert cell[("ac_C", 0)]["sim_outcome"] in ("trip", "drift")
-    assert cell[("internal_C", 2)]["sim_outcome"] in ("trip", "drift")
-    assert cell[("ac_C", 4)]["sim_outcome"] == "survive"
-    assert cell[("internal_C", 4)]["sim_outcome"] in ("survive", "drift")
+    assert cell[("ac_C", 0)]["sim_outcome"] == "drifts"
+    assert cell[("internal_C", 2)]["sim_outcome"] == "drifts"
+    assert cell[("internal_C", 4)]["sim_outcome"] == "drifts"
+    m4 = cell[("ac_C", 4)]
+    assert m4["status"] == "completed" and not m4["tripped"]
+    assert m4["recovery_time_s"] < 3.9 / (0.707 * 2 * math.pi * 5.0)
     assert (tmp_path / "comparison.csv").exists() and (tmp_path / "report.md").exists()
     assert (tmp_path / "fig_energy_ACsing.png").exists()
     header = (tmp_path / "comparison.csv").read_text().splitlines()[0].split(",")

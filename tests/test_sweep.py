@@ -175,10 +175,10 @@ def test_serial_table_content(reference):
 
 
 def test_outcome_classification_by_hand():
-    """outcome_of on hand-built rows, in the documented order: a worker error, then a trip
+    """run_outcome on hand-built rows, in the documented order: a worker error, then a trip
     (whatever else the row says), then a run that ended without completing (solver bound),
     then a sustained drift, else survives."""
-    from mmcsim.sweep.runner import outcome_of
+    from mmcsim.results.outcomes import run_outcome as outcome_of
 
     assert outcome_of({"error": "ValueError: x", "tripped": True, "status": ""}) == "error"
     assert outcome_of({"error": "", "tripped": True, "status": "tripped",

@@ -3,13 +3,14 @@
 A *cell* is one (scenario, method) run of the comparison; a *claim* is a statement of the
 paper about a set of cells, e.g. "Method 0 trips in the AC-grid singular sags C-F". Each claim
 is encoded once (:data:`CLAIMS`) from the paper's Section VI text (``docs/reproduction.md``
-quotes it) with the outcome it asserts for each of its cells:
+quotes it) with the outcome it asserts for each of its cells, an outcome of
+:mod:`mmcsim.results.outcomes` or :data:`RIDES`:
 
-- ``"trip"``: the protection trips the converter during the fault (optionally within a window
+- ``"trips"``: the protection trips the converter during the fault (optionally within a window
   after inception, :attr:`Claim.trip_window_s`);
-- ``"drift"``: it rides through with a sustained vertical energy drift at clearance;
-- ``"survive"``: it rides through and recovers;
-- ``"ride"``: it rides through (drift or not), i.e. it does not trip.
+- ``"drifts"``: it rides through with a sustained vertical energy drift at clearance;
+- ``"survives"``: it rides through and recovers;
+- ``"rides"``: it rides through (drift or not), i.e. it does not trip.
 
 A claim *holds* in a configuration when every one of its cells shows the asserted outcome. The
 robustness study (:mod:`mmcsim.sweep.robustness`) evaluates every claim over many
@@ -22,12 +23,15 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from mmcsim.studies.outcomes import simulated_outcome
+from mmcsim.results.outcomes import DRIFTS, RIDES_THROUGH, SURVIVES, TRIPS, run_outcome
 
 _AC = tuple(f"ac_{x}" for x in "CDEFG")
 _INTERNAL = tuple(f"internal_{x}" for x in "CDEFG")
 _DEV = ("internal_D_dev5", "internal_D_dev10")
-OUTCOMES = ("trip", "drift", "survive", "ride")
+#: What a claim asserts of a cell that rides through, drift or not (:data:`RIDES_THROUGH`).
+RIDES = "rides"
+#: The outcomes a claim can assert.
+CLAIM_OUTCOMES = (TRIPS, DRIFTS, SURVIVES, RIDES)
 
 
 @dataclass(frozen=True)
@@ -44,10 +48,10 @@ class Claim:
         Its scenarios.
     methods : tuple of int
         Its methods (every scenario x method pair is a cell).
-    outcome : {"trip", "drift", "survive", "ride"}
+    outcome : {"trips", "drifts", "survives", "rides"}
         The outcome it asserts for every cell.
     trip_window_s : tuple of float or None
-        For ``"trip"``: the window after inception in which the trip must happen, s.
+        For ``"trips"``: the window after inception in which the trip must happen, s.
     source : str
         Where the paper says it.
     """
@@ -79,14 +83,12 @@ class Claim:
         -------
         bool
         """
-        sim = simulated_outcome(dict(metrics))
-        if sim == "error":
-            return False
-        if self.outcome == "ride":
-            return sim in ("drift", "survive")
+        sim = run_outcome(metrics)
+        if self.outcome == RIDES:
+            return sim in RIDES_THROUGH
         if sim != self.outcome:
             return False
-        if self.outcome == "trip" and self.trip_window_s is not None:
+        if self.outcome == TRIPS and self.trip_window_s is not None:
             dt = float(metrics["trip_time_s"]) - t_start
             lo, hi = self.trip_window_s
             return math.isfinite(dt) and lo <= dt <= hi
@@ -95,23 +97,23 @@ class Claim:
 
 CLAIMS: tuple[Claim, ...] = (
     Claim("m0_trips_ac_CF", "Method 0 trips in the AC-grid singular sags C-F",
-          _AC[:4], (0,), "trip", None, "VI-C"),
+          _AC[:4], (0,), TRIPS, None, "VI-C"),
     Claim("m0_drifts_ac_G", "Method 0 survives AC-grid singular G marginally, with drift",
-          ("ac_G",), (0,), "drift", None, "VI-C"),
+          ("ac_G",), (0,), DRIFTS, None, "VI-C"),
     Claim("m13_drift_ac_CEG", "Methods 1 and 3 drift in AC-grid singular C, E and G",
-          ("ac_C", "ac_E", "ac_G"), (1, 3), "drift", None, "VI-C"),
+          ("ac_C", "ac_E", "ac_G"), (1, 3), DRIFTS, None, "VI-C"),
     Claim("m13_ride_ac_DF", "Methods 1 and 3 ride through AC-grid singular D and F",
-          ("ac_D", "ac_F"), (1, 3), "ride", None, "VI-C"),
+          ("ac_D", "ac_F"), (1, 3), RIDES, None, "VI-C"),
     Claim("m24_survive_ac", "Methods 2 and 4 ride through every AC-grid singular sag and "
-          "recover", _AC, (2, 4), "survive", None, "VI-C"),
+          "recover", _AC, (2, 4), SURVIVES, None, "VI-C"),
     Claim("m2_trips_internal_100ms", "Method 2 trips within 100 ms in the internal singular "
-          "sags", _INTERNAL, (2,), "trip", (0.0, 0.1), "VI-C"),
+          "sags", _INTERNAL, (2,), TRIPS, (0.0, 0.1), "VI-C"),
     Claim("m13_trip_internal_1s", "Methods 1 and 3 trip 1-1.5 s after inception in the "
-          "internal singular sags", _INTERNAL, (1, 3), "trip", (1.0, 1.5), "VI-C"),
+          "internal singular sags", _INTERNAL, (1, 3), TRIPS, (1.0, 1.5), "VI-C"),
     Claim("m0_manages_internal", "Method 0 manages the internal singular sags", _INTERNAL,
-          (0,), "ride", None, "VI-C"),
+          (0,), RIDES, None, "VI-C"),
     Claim("m4_all_singular_and_dev", "Method 4 rides through every singular sag and both "
-          "deviation sets", _AC + _INTERNAL + _DEV, (4,), "ride", None, "VI-C, VI-D"),
+          "deviation sets", _AC + _INTERNAL + _DEV, (4,), RIDES, None, "VI-C, VI-D"),
 )
 
 

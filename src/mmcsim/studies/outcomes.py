@@ -1,12 +1,18 @@
-"""The outcomes the paper reports (Section VI), as data, and their comparison with simulations.
+"""The outcomes the paper reports (Section VI), cell by cell, and their comparison with runs.
 
-The paper reports outcomes in words; they are encoded here once, cell by cell, so that the
-reproduction can put the simulated outcome beside each of them. Categories:
+The paper reports outcomes in words; they are encoded here once per cell, in the vocabulary of
+:mod:`mmcsim.results.outcomes`, so that the reproduction can put the simulated outcome beside
+each of them:
 
-- ``"trip"``: the converter is disconnected during the fault (with a reported time window
+- ``"trips"``: the converter is disconnected during the fault (with a reported time window
   after fault inception where the paper gives one);
-- ``"drift"``: it survives with a sustained vertical energy drift at fault clearance;
-- ``"survive"``: it survives and recovers.
+- ``"drifts"``: it survives with a sustained vertical energy drift at fault clearance;
+- ``"survives"``: it survives and recovers.
+
+The claims of :mod:`mmcsim.studies.claims` state the same text over sets of cells and stay a
+table of their own: where the paper says only that a method manages a sag, a claim asserts
+that it rides through while this table reads it as survives (the comparison's stronger
+reading); ``tests/test_robustness.py`` checks that every cell here satisfies its claims.
 
 Sources (paper text): Section VI-A ("only Method 0 leads to the disconnection", "short sustained
 drift ... phase a ... Methods 1 and 3"), Section VI-C ("Method 0 result in eventual
@@ -26,6 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mmcsim.results.outcomes import DRIFTS, SURVIVES, TRIPS, run_outcome
+
 
 @dataclass(frozen=True)
 class PaperOutcome:
@@ -33,7 +41,7 @@ class PaperOutcome:
 
     Attributes
     ----------
-    outcome : {"trip", "drift", "survive"}
+    outcome : {"trips", "drifts", "survives"}
         The reported category.
     trip_window_s : tuple of float or None
         Reported trip time window after fault inception, (lo, hi) in s.
@@ -66,47 +74,24 @@ def paper_outcome(scenario: str, method: int) -> PaperOutcome | None:
         x = scenario[-1]
         if method == 0:
             if x == "G":
-                return PaperOutcome("drift", None, "survives marginally, sustained drift")
-            return PaperOutcome("trip", None, "disconnected")
+                return PaperOutcome(DRIFTS, None, "survives marginally, sustained drift")
+            return PaperOutcome(TRIPS, None, "disconnected")
         if method in (1, 3):
             if x in "CEG":
-                return PaperOutcome("drift", None, "sustained drift in phase a")
-            return PaperOutcome("survive", None, "slow dynamics")
-        return PaperOutcome("survive", None, "fast recovery")
+                return PaperOutcome(DRIFTS, None, "sustained drift in phase a")
+            return PaperOutcome(SURVIVES, None, "slow dynamics")
+        return PaperOutcome(SURVIVES, None, "fast recovery")
     if scenario in ("internal_D_dev5", "internal_D_dev10"):
         if method == 4:
-            return PaperOutcome("survive", None, "survives; 100 Hz in AC power, no 50 Hz on DC")
+            return PaperOutcome(SURVIVES, None, "survives; 100 Hz in AC power, no 50 Hz on DC")
         return None
     if scenario.startswith("internal_"):
         if method in (0, 4):
-            return PaperOutcome("survive", None, "manages the energy drifts")
+            return PaperOutcome(SURVIVES, None, "manages the energy drifts")
         if method == 2:
-            return PaperOutcome("trip", (0.0, 0.1), "trips within 100 ms")
-        return PaperOutcome("trip", (1.0, 1.5), "trips 1-1.5 s after inception")
+            return PaperOutcome(TRIPS, (0.0, 0.1), "trips within 100 ms")
+        return PaperOutcome(TRIPS, (1.0, 1.5), "trips 1-1.5 s after inception")
     return None
-
-
-def simulated_outcome(metrics: dict) -> str:
-    """Category of a simulated run from its metrics (:func:`mmcsim.studies.run_metrics`).
-
-    Parameters
-    ----------
-    metrics : dict
-        The run's metrics (``status``, ``tripped``, ``sustained_drift``).
-
-    Returns
-    -------
-    str
-        ``"trip"``, ``"drift"``, ``"survive"`` or ``"error"`` (a run that neither completed
-        nor tripped).
-    """
-    if metrics.get("status") not in ("completed", "tripped"):
-        return "error"
-    if metrics["tripped"]:
-        return "trip"
-    if metrics.get("sustained_drift"):
-        return "drift"
-    return "survive"
 
 
 def agreement(metrics: dict, scenario: str, method: int, t_start: float) -> dict:
@@ -131,14 +116,14 @@ def agreement(metrics: dict, scenario: str, method: int, t_start: float) -> dict
         paper gives a window).
     """
     ref = paper_outcome(scenario, method)
-    sim = simulated_outcome(metrics)
+    sim = run_outcome(metrics)
     res = {"paper_outcome": "" if ref is None else ref.outcome,
            "paper_note": "" if ref is None else ref.note,
            "sim_outcome": sim, "outcome_agrees": None, "trip_time_agrees": None}
     if ref is None:
         return res
     res["outcome_agrees"] = sim == ref.outcome
-    if ref.outcome == "trip" and sim == "trip" and ref.trip_window_s is not None:
+    if ref.outcome == TRIPS and sim == TRIPS and ref.trip_window_s is not None:
         dt = metrics["trip_time_s"] - t_start
         lo, hi = ref.trip_window_s
         res["trip_time_agrees"] = bool(math.isfinite(dt) and lo <= dt <= hi)

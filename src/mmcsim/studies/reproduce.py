@@ -31,6 +31,7 @@ from mmcsim import __version__
 from mmcsim.io._atomic import write_text_atomic
 from mmcsim.methods import method_key, method_label, method_spec
 from mmcsim.results.metrics import METRIC_COLUMNS, run_metrics
+from mmcsim.results.outcomes import DRIFTS, SURVIVES, TRIPS
 from mmcsim.studies.outcomes import agreement
 from mmcsim.studies.paper import TIMINGS, paper_scenario
 
@@ -336,8 +337,8 @@ def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: st
         "# Report of mmcsim reproduce",
         "",
         f"mmcsim {__version__}; model `{model}`; fault at {ts} s, cleared at {tc} s, run to "
-        f"{te} s. Outcome categories: trip / drift (sustained vertical energy drift at "
-        "clearance) / survive. The explanations of the disagreements are in "
+        f"{te} s. Outcome categories: {TRIPS} / {DRIFTS} (sustained vertical energy drift at "
+        f"clearance) / {SURVIVES}. The explanations of the disagreements are in "
         "`docs/reproduction.md`.",
         "",
         f"Overrides applied to every scenario: `{json.dumps(overrides or {})}`.",
@@ -366,7 +367,7 @@ def write_report(rows: list[dict], out: Path, figs: dict, model: str, timing: st
                 continue
             mark = {True: "✓", False: "✗", None: ""}[r["outcome_agrees"]]
             extra = ""
-            if r["sim_outcome"] == "trip":
+            if r["sim_outcome"] == TRIPS:
                 extra = f" ({r['trip_after_fault_s']:.3f} s)"
             cs.append(f"{r['sim_outcome']}{extra} / {r['paper_outcome'] or '-'} {mark}")
         lines.append(f"| {s} | " + " | ".join(cs) + " |")

@@ -20,6 +20,7 @@ import xarray as xr
 
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.vertical import method_matrix
+from mmcsim.results.outcomes import RIDES_THROUGH, SURVIVES
 
 PHASE_COLORS = ("tab:blue", "tab:orange", "tab:green")
 ARM_STYLES = ("-", "-", "-", "--", "--", "--")
@@ -291,12 +292,12 @@ def ride_through_counts(off, runs, keys: list[str]) -> dict:
         vertical loops off rides through and the method trips).
     """
     o = off.set_index(keys)
-    ride_off = o["outcome"].isin(["survives", "drifts"])
-    res = {"off": (int(ride_off.sum()), int((o["outcome"] == "survives").sum()), len(o))}
+    ride_off = o["outcome"].isin(RIDES_THROUGH)
+    res = {"off": (int(ride_off.sum()), int((o["outcome"] == SURVIVES).sum()), len(o))}
     for m, d in runs.groupby(runs["control.method"].astype(str), sort=False):
         d = d.set_index(keys).reindex(o.index)
-        ride = d["outcome"].isin(["survives", "drifts"])
+        ride = d["outcome"].isin(RIDES_THROUGH)
         res[int(m) if m.isdigit() else m] = {
-            "ride": int(ride.sum()), "clean": int((d["outcome"] == "survives").sum()),
+            "ride": int(ride.sum()), "clean": int((d["outcome"] == SURVIVES).sum()),
             "harm": int((ride_off & ~ride).sum())}
     return res

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mmcsim.results.outcomes import SURVIVES
+
 #: Degree-of-freedom sets evaluated per sag: the physical bound, Methods 0-5's, DC currents only.
 BOUND_SETS = ("all", "methods", "none")
 #: Settings of the map tables (per set): the inner margins of the initial directions (14
@@ -303,7 +305,7 @@ def _index_keys(out: Path) -> dict[int, str]:
 
 
 def _clean(outcome) -> bool:
-    return outcome == "survives"
+    return outcome == SURVIVES
 
 
 def normalise_status(tab):
@@ -433,7 +435,7 @@ def consistency_report(methods_dir: str | Path, vc_off_dir: str | Path | None = 
         for (ctrl, st, oc), n in sel.groupby(["controller", col, "outcome"]).size().items():
             rows.append({"bound": b, "controller": ctrl, "status": st, "outcome": oc,
                          "count": int(n)})
-        ce = sel[(sel[col] == "infeasible") & (sel["outcome"] == "survives")]
+        ce = sel[(sel[col] == "infeasible") & (sel["outcome"] == SURVIVES)]
         if len(ce):
             bad.append(ce.assign(bound=b))
     table = pd.DataFrame(rows)

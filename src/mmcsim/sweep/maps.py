@@ -34,10 +34,11 @@ from mmcsim.faults import BollenSag, internal_singular
 from mmcsim.io.dataset import method_title
 from mmcsim.methods import method_key, resolve_method
 from mmcsim.refcalc.conditioning import controller_current
-from mmcsim.sweep.runner import OUTCOMES
+from mmcsim.results.outcomes import BLOW_UP, DRIFTS, ERROR, OUTCOMES, SURVIVES, TRIPS
 
-_OUT_COLORS = {"survives": "#4daf4a", "drifts": "#ffbf00", "blow-up": "#984ea3",
-               "error": "#bdbdbd"}
+_OUT_COLORS = {SURVIVES: "#4daf4a", DRIFTS: "#ffbf00", BLOW_UP: "#984ea3", ERROR: "#bdbdbd"}
+#: Colour code of a trip (drawn apart, shaded by its trip time).
+_TRIP_CODE = OUTCOMES.index(TRIPS)
 RCOND_FLOOR = 1e-8
 #: Lower end of the conditioning colour scale (log10): the distance to a singular set enters
 #: sigma_min linearly, so a few 1e-3 already means "on the singular set" at map resolution.
@@ -116,19 +117,19 @@ def _fill_grid(df, xkey: str, ykey: str, xs: list, ys: list) -> tuple[np.ndarray
         i, j = yi.get(r[ykey]), xi.get(r[xkey])
         if i is None or j is None:
             continue
-        code[i, j] = OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else 4
-        delay[i, j] = r["trip_delay_s"] if r["outcome"] == "trips" else np.nan
+        code[i, j] = OUTCOMES.index(r["outcome"] if r["outcome"] in OUTCOMES else ERROR)
+        delay[i, j] = r["trip_delay_s"] if r["outcome"] == TRIPS else np.nan
     return code, delay
 
 
 def _draw_outcomes(ax, X, Y, code, delay, vmax):
     from matplotlib.colors import ListedColormap
 
-    cat = np.ma.masked_where((code < 0) | (code == 2), code)
+    cat = np.ma.masked_where((code < 0) | (code == _TRIP_CODE), code)
     cmap = ListedColormap([_OUT_COLORS.get(o, "white") for o in OUTCOMES])
     ax.pcolormesh(X, Y, cat, cmap=cmap, vmin=-0.5, vmax=len(OUTCOMES) - 0.5, shading="flat",
                   edgecolors="face", linewidth=0)
-    trip = np.ma.masked_where(code != 2, delay)
+    trip = np.ma.masked_where(code != _TRIP_CODE, delay)
     return ax.pcolormesh(X, Y, trip, cmap=_trip_cmap(), vmin=0.0, vmax=vmax, shading="flat")
 
 
@@ -144,11 +145,11 @@ def _legend_handles(bound: bool = False):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    h = [Patch(color=_OUT_COLORS["survives"], label="survives"),
-         Patch(color=_OUT_COLORS["drifts"], label="drifts (sustained vertical drift)"),
-         Patch(color="#cb181d", label="trips (shade: trip time)"),
-         Patch(color=_OUT_COLORS["blow-up"], label="numerical blow-up"),
-         Patch(color=_OUT_COLORS["error"], label="run failed")]
+    h = [Patch(color=_OUT_COLORS[SURVIVES], label=SURVIVES),
+         Patch(color=_OUT_COLORS[DRIFTS], label=f"{DRIFTS} (sustained vertical drift)"),
+         Patch(color="#cb181d", label=f"{TRIPS} (shade: trip time)"),
+         Patch(color=_OUT_COLORS[BLOW_UP], label="numerical blow-up"),
+         Patch(color=_OUT_COLORS[ERROR], label="run failed")]
     h += [Line2D([], [], ls="none", marker="X", ms=8, mfc="white", mec="black",
                  label="AC-grid singular sag (Bollen C-G, V = 0)"),
           Line2D([], [], ls="none", marker="D", ms=6, mfc="cyan", mec="black",
@@ -667,7 +668,7 @@ def make_maps(out_dir: str | Path, fig_dir: str | Path | None = None,
             row = {**vals, "method": m, "runs": len(s),
                    **{o: int(cnt.get(o, 0)) for o in OUTCOMES},
                    "median_trip_delay_s": float(np.nanmedian(s["trip_delay_s"]))
-                   if (s["outcome"] == "trips").any() else math.nan}
+                   if (s["outcome"] == TRIPS).any() else math.nan}
             f = fr.get(m, fr.get("", {}))
             for b in ("all", "methods"):
                 if f"{b}_survivable" in f:

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 from mmcsim._text import shown
 from mmcsim.io._atomic import write_bytes_atomic, write_text_atomic
+from mmcsim.results.outcomes import ERROR, OUTCOMES, run_outcome
 from mmcsim.sweep.study import GridPoint, Study
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -69,29 +70,6 @@ def warm_up() -> float:
             allow_large=True)
     _WARMED = True
     return time.perf_counter() - t0
-
-
-def outcome_of(row: dict) -> str:
-    """Classify a run: ``survives``, ``drifts``, ``trips``, ``blow-up`` or ``error``.
-
-    Parameters
-    ----------
-    row : dict
-        The run's table row (metrics and ``error``).
-
-    Returns
-    -------
-    str
-    """
-    if row.get("error"):
-        return "error"
-    if row.get("tripped"):
-        return "trips"
-    if row.get("status") not in ("completed", "tripped"):
-        return "blow-up"
-    if row.get("sustained_drift"):
-        return "drifts"
-    return "survives"
 
 
 def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
@@ -134,7 +112,7 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
         ds = sc.run(allow_large=True).to_xarray()
         m = run_metrics(ds)
         row.update({k: m[k] for k in metrics})
-        row["outcome"] = outcome_of(m)
+        row["outcome"] = run_outcome(m)
         t_trip = m["trip_time_s"]
         row["trip_delay_s"] = float(f"{t_trip - sc.fault.t_start:.12g}") if (
             m["tripped"] and sc.fault.kind != "none") else math.nan
@@ -144,7 +122,7 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
         msg = str(exc).splitlines()[0] if str(exc) else ""
         row.update({k: "" for k in metrics})
-        row.update(outcome="error", trip_delay_s=math.nan,
+        row.update(outcome=ERROR, trip_delay_s=math.nan,
                    error=error or f"{type(exc).__name__}: {msg}")
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
@@ -155,7 +133,7 @@ def _lost_run(task: tuple, exc: BaseException) -> dict:
     """Row of a run whose worker died (the task itself never returned)."""
     msg = str(exc).splitlines()[0] if str(exc) else ""
     row: dict[str, Any] = {"run_id": task[0], **{k: "" for k in task[4]}}
-    row.update(outcome="error", trip_delay_s=math.nan, error=f"{type(exc).__name__}: {msg}",
+    row.update(outcome=ERROR, trip_delay_s=math.nan, error=f"{type(exc).__name__}: {msg}",
                wall_s=math.nan, worker="")
     return row
 
@@ -385,8 +363,6 @@ def _parse_column(s):
 
 #: Columns every sweep table has (``mmcsim.sweep.study.ID_COLUMNS`` and the outcome ones).
 REQUIRED_COLUMNS = ("index", "run_id", "outcome", "trip_delay_s", "error")
-#: The outcomes of :func:`outcome_of`, the only values of the ``outcome`` column.
-OUTCOMES = ("survives", "drifts", "trips", "blow-up", "error")
 
 
 def _grid_cells(axes: dict, index: int) -> dict[str, str] | None:
@@ -473,8 +449,8 @@ def check_sweep_folder(out_dir: str | Path) -> tuple[dict, Path]:
         One line naming the file (and the line of the table) and what is wrong: not JSON, a
         table without its columns; a row whose index is not an integer, lies outside the
         study's grid or appears twice; an axis cell that is empty or not the grid point's
-        value; an outcome other than :data:`OUTCOMES`; a cell that is not a number, a
-        boolean or empty where the column holds numbers.
+        value; an outcome other than :data:`mmcsim.results.outcomes.OUTCOMES`; a cell that is
+        not a number, a boolean or empty where the column holds numbers.
     """
     from mmcsim.io.paths import input_file, input_folder
 
@@ -727,7 +703,7 @@ def run_sweep(
 
         bar = tqdm(total=len(points), initial=n_skipped, unit="run", desc=study.name,
                    dynamic_ncols=True, file=sys.stderr)
-    n_failed = sum(1 for r in done.values() if r.get("outcome") == "error")
+    n_failed = sum(1 for r in done.values() if r.get("outcome") == ERROR)
     n_run = 0
     new_timing = not timing.exists()
     stream = _BACKEND_FUNCS[backend](tasks, n_jobs=n_jobs, client=client, scheduler=scheduler)
@@ -752,7 +728,7 @@ def run_sweep(
                 _fsync_append(th, _csv_line([res["run_id"], "" if math.isnan(w) else
                                              f"{w:.4f}", res["worker"]]))
                 n_run += 1
-                if res["outcome"] == "error":
+                if res["outcome"] == ERROR:
                     n_failed += len(by_id[res["run_id"]])
                 if bar is not None:
                     bar.update(len(by_id[res["run_id"]]))

@@ -7,7 +7,8 @@ the short fault timing), and one report gives:
 1. **the paper's cases**: the twelve fault cases of the comparison (``mmcsim reproduce``:
    AC-grid singular sags C-G, internal singular sags C-G, internal D with the Table III
    +-5 % and +-10 % arm impedances) on the arm-averaged model: outcome (survives / drifts /
-   trips), peak vertical and horizontal energy deviation, drift at clearance, recovery time;
+   trips, :mod:`mmcsim.results.outcomes`), peak vertical and horizontal energy deviation,
+   drift at clearance, recovery time;
 2. **the survival map** over U-/U+ at ``|U+| = 0.5`` pu (``mmcsim map --preset sequence``, dense
    by default: 1728 points per method) with the outcome counts, and the *do-no-harm* count
    against the same grid with the vertical energy loops off: points where the converter
@@ -34,6 +35,7 @@ from mmcsim import __version__
 from mmcsim._machine import machine_line
 from mmcsim.io._atomic import write_text_atomic
 from mmcsim.methods import method_key, method_label, method_spec, resolve_method
+from mmcsim.results.outcomes import OUTCOMES, SURVIVES, TRIPS
 
 #: The columns of the case table, with their headings.
 CASE_FIGURES = (
@@ -134,8 +136,7 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
     for s in specs:
         sel = runs[runs["control.method"] == s]
         vc = sel["outcome"].value_counts()
-        outcomes[str(s)] = {o: int(vc.get(o, 0)) for o in ("survives", "drifts", "trips",
-                                                             "blow-up", "error")}
+        outcomes[str(s)] = {o: int(vc.get(o, 0)) for o in OUTCOMES}
     map_figs = make_maps(out / "map") if figures else []
     # 3. the cost per update
     cost = {str(s): method_cost(s, n=cost_points) for s in specs}
@@ -184,12 +185,12 @@ def _summary(cases: dict, specs: list) -> dict:
     out = {}
     for s in specs:
         cells = [c[str(s)] for c in cases.values() if str(s) in c]
-        ride = [c for c in cells if c["sim_outcome"] != "trip"]
+        ride = [c for c in cells if c["sim_outcome"] != TRIPS]
         worst = {k: max((c[k] for c in ride if c[k] is not None), default=None)
                  for k in ("peak_E_ul_rel", "peak_E_ab_rel", "peak_E_ac_rel",
                            "drift_at_clear_rel", "recovery_time_s")}
         out[str(s)] = {"cases": len(cells), "ride_through": len(ride),
-                       "clean": sum(c["sim_outcome"] == "survive" for c in cells), **{
+                       "clean": sum(c["sim_outcome"] == SURVIVES for c in cells), **{
                            f"worst_{k}": v for k, v in worst.items()}}
     return out
 
@@ -401,7 +402,7 @@ def _case_figure(cases: dict, specs: list, path: Path) -> Path:
     for ax, (key, ttl) in zip(axes, keys, strict=True):
         for i, s in enumerate(specs):
             vals = [cases[c].get(str(s), {}).get(key) for c in names]
-            tripped = [cases[c].get(str(s), {}).get("sim_outcome") == "trip" for c in names]
+            tripped = [cases[c].get(str(s), {}).get("sim_outcome") == TRIPS for c in names]
             v = np.array([np.nan if x is None else x for x in vals])
             bars = ax.barh(y + (i - (len(specs) - 1) / 2) * w, v, height=w,
                            label=_col(str(s)).strip("`"))
