@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmcsim.refcalc.sequences import phase_phasor
+from mmcsim.plant.params import MMCParams
 from mmcsim.studies import paper_scenario
 from mmcsim.studies.transients import mechanism_figure, mechanism_signals
 
@@ -80,9 +80,19 @@ def test_mechanism_figure_draws(runs, tmp_path):
     fig = mechanism_figure(sigs, "internal_D, Method 4")
     fig.savefig(tmp_path / "m.png", dpi=50)
     assert (tmp_path / "m.png").stat().st_size > 0
-    # the recorded I_sum phasors give the per-phase magnitudes the figure shows
+    # the per-phase magnitudes the figure shows, from the recorded I_sum phasors by another
+    # computation: the law of cosines for |I+ + a^-k I-| with phase k's angle 2 pi k / 3
+    # between the sequences, |I_k|^2 = |I+|^2 + |I-|^2 + 2 |I+| |I-| cos(phi+ - phi- + 2 pi k/3)
     ds = runs["headroom"]
-    Ip = ds["I_sum_pos_re"].values + 1j * ds["I_sum_pos_im"].values
-    In = ds["I_sum_neg_re"].values + 1j * ds["I_sum_neg_im"].values
-    np.testing.assert_allclose(np.abs(phase_phasor(Ip, In, 1)) / 1776.46236673731,
-                               sigs[1]["I_ph"][:, 1], rtol=1e-6)
+    Ib = MMCParams().I_base
+    Ip = np.hypot(ds["I_sum_pos_re"].values, ds["I_sum_pos_im"].values)
+    In = np.hypot(ds["I_sum_neg_re"].values, ds["I_sum_neg_im"].values)
+    d = (np.arctan2(ds["I_sum_pos_im"].values, ds["I_sum_pos_re"].values)
+         - np.arctan2(ds["I_sum_neg_im"].values, ds["I_sum_neg_re"].values))
+    S = (Ip**2 + In**2) / Ib**2
+    for k in range(3):
+        mag2 = (Ip**2 + In**2 + 2 * Ip * In * np.cos(d + 2 * np.pi * k / 3)) / Ib**2
+        # both ways are some twenty roundings of terms no larger than 2 S: 64 eps S bounds
+        # their difference (the angles enter through cos, whose slope is at most 1)
+        err = np.abs(sigs[1]["I_ph"][:, k] ** 2 - mag2)
+        assert np.all(err <= 64 * np.finfo(float).eps * S), np.max(err / np.maximum(S, 1e-300))
