@@ -423,7 +423,6 @@ def test_proximal_kernel_agrees_with_cvxpy():
     Includes the exactly singular points of Methods 0-5 and U+ = U- = 0 with I_dc = 0 (no
     authority: the answer is the centre's projection on the limits).
     """
-    pytest.importorskip("cvxpy")
     rng = np.random.default_rng(7)
     worst, viol = -np.inf, 0.0
     for op, P, idc, Im, U0 in _prox_points():
@@ -441,7 +440,6 @@ def test_proximal_kernel_at_the_controllers_weight_on_random_points(capsys):
     points (seed 5, 10 % exactly singular, zero limits included) with random centres: never
     at the iteration cap, never above Clarabel's answer made feasible by more than 1e-6
     (measured 1.9e-9), limits held (2e-12). About 45 s."""
-    pytest.importorskip("cvxpy")
     rho = proximal_weight(0.95 * 1000e6 / (3 * 640e3), method5_scale(), 200.0, 1e-4)
     rng = np.random.default_rng(99)
     worst, viol, status = -np.inf, 0.0, []
