@@ -263,8 +263,9 @@ def test_internal_singular_sag_is_singular(letter):
     (headroom) limiter: C 1.0e-3, D 1.1e-3, E 4.7e-3 (no zero-sequence feed-forward, the default
     since 6ca1a2f), F 1.8e-3, G 4.7e-3 (with ``limiter = "fixed"``: 9.7e-4, 9.8e-4, 1.4e-3,
     1.3e-3, 1.4e-3); I_s+ = 0.9405 pu as prescribed."""
-    # 1 %: the requirement of issue 4 on "singular in simulation", 7x the largest measured
-    # figure; the check states the requirement, not a regression bound
+    # 1 %: the requirement of issue 4 on "singular in simulation", about 2x the largest
+    # measured figure with the default limiter (4.7e-3, E and G; 7x the fixed limiter's
+    # 1.4e-3); the check states the requirement, not a regression bound
     assert _internal_singularity(letter) < 0.01
 
 

@@ -193,10 +193,18 @@ def test_headroom_binding_codes_and_rated_point():
     assert rating == pytest.approx(0.189 * IB, rel=0.01)
     assert out[3] == 2 and out[0] < rating
     assert 0.12 * IB < out[0] < 0.18 * IB
-    # without the voltage margin and with a large rating the energy band binds last
-    par2 = _par(I_arm_rms_max=1e9, i_arm_peak_max=1e9, margin_v=0.0, E_lo=0.0, E_hi=1e30)
+    # without the voltage margin and with the energy band opened the arm voltage (top) still
+    # binds, at a larger current (0.161 against 0.149 pu): the capacitor voltage itself, not
+    # its margin, sets the limit at the rated point
+    i_rated = out[0]
+    par2 = _par(margin_v=0.0, E_lo=0.0, E_hi=1e30)
     ac_headroom(ss.U_diff, 0j, ss.I_s, 0j, np.full(3, ss.I_dc), 0.0, E, par2, out)
-    assert out[3] == 2
+    assert out[3] == 2 and out[0] > i_rated
+    # with the rating out of reach as well the top voltage binds, far lower: the rating also
+    # caps the current in the quadratic terms of the swing (i_cap), which then bound nothing
+    par3 = _par(I_arm_rms_max=1e9, i_arm_peak_max=1e9, margin_v=0.0, E_lo=0.0, E_hi=1e30)
+    ac_headroom(ss.U_diff, 0j, ss.I_s, 0j, np.full(3, ss.I_dc), 0.0, E, par3, out)
+    assert out[3] == 2 and out[0] < i_rated
 
 
 def test_headroom_never_nan_on_garbage():
