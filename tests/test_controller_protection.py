@@ -103,9 +103,13 @@ def test_vertical_control_off_trips_by_undervoltage_at_first_crossing(tripped_ru
     below = np.nonzero(v.min(axis=1) < ControlConfig().v_arm_min)[0]
     assert below.size > 0
     t_cross = r.t[below[0]]
+    # one controller period: the protection judges the sample it measured, the record holds the
+    # state one step on; 1e-9 s is far above the rounding of the time axis (eps x 25 s = 6e-15)
     assert abs(r.stop_time - t_cross) <= T_S + 1e-9, (r.stop_time, t_cross)
     assert int(np.argmin(v[below[0]])) == LOWER_B
-    assert r.stop_time > 5.0  # a slow drift, not the inception transient
+    # a slow drift, not the inception transient: that settles within the vertical loops' 2 %
+    # settling time (f_n = 5 Hz, zeta = 0.707: 0.18 s), 5 s is far past it
+    assert r.stop_time > 5.0
 
 
 def test_trip_time_follows_the_drift_while_the_arm_tracks_its_reference(tripped_run_ff):
@@ -124,8 +128,16 @@ def test_trip_time_follows_the_drift_while_the_arm_tracks_its_reference(tripped_
     assert int(np.argmin(v[-1])) == UPPER_C
     assert not r.over.any()  # the premise: every arm tracks its reference until the trip
     f = _drift_fit(r, UPPER_C)
-    assert f.k_min < -0.005  # one-sided: it drains (measured -0.0194)
-    assert f.k_min == pytest.approx(f.k_mean, rel=2e-5)  # measured 7e-6
+    # one-sided: it drains (measured -0.0194). From the line's value at t = 0 (0.61 E_arm,n)
+    # any drain that reaches the trip level 0.25 E_arm,n within the 25-s run is steeper than
+    # -0.014 E_arm,n/s; -0.005 rules out only a flat or rising energy
+    assert f.k_min < -0.005
+    # the premise (a constant ripple: equal slopes of the cycle minima and means; measured
+    # 7e-6); the records sample every cycle at the same 200 phases (T_s divides 20 ms), so the
+    # sampled minimum's error is the same each cycle and leaves the slope alone. 2e-5 moves
+    # the predicted trip (t_pred ~ 1/k) by at most 2e-5 x 18.5 s = 0.4 ms, a tenth of the
+    # extrapolation allowance of the check below
+    assert f.k_min == pytest.approx(f.k_mean, rel=2e-5)
     # One cycle: the minima are time-stamped at the start of their cycle, so the first
     # sample below the level falls up to one cycle (20 ms) after the line's crossing, plus
     # the extrapolation error of the line (its residual at 18.5 s is 7.5e-5 E_arm,n, 4 ms).
@@ -144,18 +156,29 @@ def test_default_trip_is_delayed_by_overmodulation_of_the_draining_arm(tripped_r
     """
     r = tripped_run
     f = _drift_fit(r, LOWER_B)
-    assert f.k_min == pytest.approx(f.k_mean, rel=2e-4)  # measured 5e-5
+    # the premise of the prediction, as above (measured 5e-5): 2e-4 moves the predicted trip
+    # by at most 2e-4 x 17.9 s = 3.6 ms, small against the 0.8 s between the start of the
+    # over-modulation and the prediction and against the 0.5 s of delay asked below
+    assert f.k_min == pytest.approx(f.k_mean, rel=2e-4)
     arms_over = np.nonzero(r.over.any(axis=0))[0]
     assert list(arms_over) == [LOWER_B]
     t_over = r.t[np.argmax(r.over[:, LOWER_B])]
     assert 5.0 < t_over < f.t_pred, (t_over, f.t_pred)  # late, and before the prediction
     before = (f.tc > 1.0) & (f.tc < t_over - 0.02)
     resid = np.abs(f.Emin - (f.k_min * f.tc + f.c_min))[before]
-    assert resid.max() < 2.5e-3, resid.max()  # measured 8.2e-4
+    # the line holds until the over-modulation (measured 8.2e-4 E_arm,n): 2.5e-3 E_arm,n is
+    # 0.13 s of drain at 0.0188 E_arm,n/s, a fifth of the 0.725-s delay it is used to explain
+    assert resid.max() < 2.5e-3, resid.max()
     during = (f.tc > t_over) & (f.tc < r.stop_time - 0.02)
     k_over = np.polyfit(f.tc[during], f.Emin[during], 1)[0]
-    assert 0.35 < k_over / f.k_min < 0.6, k_over / f.k_min  # measured 0.47
-    assert r.stop_time - f.t_pred > 0.5  # measured 0.725 s late
+    # "about half the earlier rate" (measured 0.47): clipped at m = 1 the arm inserts less
+    # than its reference, so it drains slower (< 1) but still drains (> 0); 0.35-0.6 is one
+    # half with room for a line fitted to the 75 cycle minima of the 1.5 s of over-modulation
+    assert 0.35 < k_over / f.k_min < 0.6, k_over / f.k_min
+    # late by what the slower drain predicts: the energy left at 17.11 s, drained at 0.47 of
+    # the rate, takes 0.80 s / 0.47 = 1.7 s instead of 0.80 s, 0.9 s late (measured 0.725 s);
+    # 0.5 s is forty times the 11 ms by which the prediction holds with the feed-forward on
+    assert r.stop_time - f.t_pred > 0.5
 
 
 def test_vertical_control_on_same_case_does_not_trip():
@@ -164,4 +187,7 @@ def test_vertical_control_on_same_case_does_not_trip():
     r = _run(True)
     assert r.status_text == "completed", r.trip_cause
     v = np.sqrt(r.E)
+    # inside the protection levels (arm under-voltage 0.5 pu, submodule over-voltage 1.4 pu:
+    # the averaged model's submodules have their arm's average) with a margin the loops keep,
+    # 0.1 pu above the lower one and 0.05 pu below the upper one (measured 0.76-1.29 pu)
     assert v.min() > 0.6 and v.max() < 1.35

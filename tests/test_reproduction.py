@@ -32,10 +32,11 @@ from mmcsim.studies import paper_scenario
 from mmcsim.studies.reproduce import reproduce
 
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "comparison.csv"
-#: Trip-time agreement of the two arm models: the largest measured difference over the cells in
-#: which both trip is 1.0 ms with the default limiter (1.4 ms over the 31 trips of the fixed
-#: limiter, the NLC quantisation of 0.23 % of U_dc against the averaged arm); 4 ms is about 3x
-#: that.
+#: Trip-time agreement of the two arm models. A priori: the models differ by the NLC
+#: quantisation (one level, 0.23 % of U_dc, against the averaged arm), which shifts a trip that
+#: both models reach by the same mechanism within the same cycle of the fundamental; another
+#: mechanism, or one more cycle of drift, moves it by 20 ms or more. 4 ms is a fifth of a cycle.
+#: Measured: 1.0 ms with the default limiter, 1.4 ms over the 31 trips of the fixed limiter.
 TRIP_TOL_S = 4e-3
 
 
@@ -89,23 +90,30 @@ def test_internal_D_method_3_knife_edge():
         t = ds.time.values
         s0 = float(ds.refcalc_sigma_min.values[t < 0.5].mean())
         fault = (t > 0.52) & (t < 0.68)
-        assert ds.refcalc_sigma_min.values[fault].min() < 1e-4 * s0  # nearly singular
-        assert ds.refcalc_limited.values[fault].mean() > 0.5  # mostly at the limit
+        # nearly singular: four decades below the pre-fault value (measured 5-7e-6)
+        assert ds.refcalc_sigma_min.values[fault].min() < 1e-4 * s0
+        assert ds.refcalc_limited.values[fault].mean() > 0.5  # mostly at the limit (88 %)
         i_ref = ds.I_sum_pos_re.values + 1j * ds.I_sum_pos_im.values
         turn = np.degrees(np.abs(np.angle(i_ref[1:] * np.conj(i_ref[:-1]))))
         rev = t[1:][(turn > 150) & (t[1:] > 0.5) & (t[1:] < 0.68)]
+        # flipping over and over (measured 21 / 19), not a few isolated turns
         assert rev.size >= 15, rev.size
         reversals.append(rev)
-    # the reversals are a property of the method, not of the arm model: the same samples
+    # the reversals are a property of the method, not of the arm model: the same samples (one
+    # record interval, 1e-4 s; 1e-9 s far above the rounding of the time axis)
     assert np.max(np.abs(reversals[0][:5] - reversals[1][:5])) <= 1e-4 + 1e-9
     n = min(a.time.size, b.time.size)
     t = a.time.values[:n]
     dE = np.max(np.abs(a.E_arm.values[:n] - b.E_arm.values[:n]), axis=1) / p.E_arm_nom
-    assert dE[(t > 0.5) & (t < 0.6)].max() < 0.12  # measured 0.078
-    assert dE[t > 0.7].max() > 0.3  # measured 0.69 by 0.75 s: the trajectories part
+    # together, then apart, on the scale of an arm's energy ripple (0.24 E_arm,n at the rated
+    # point, docs/control.md 4.2): below half of it while the flips coincide (measured
+    # 0.078), above it once they part (measured 0.69 by 0.75 s)
+    assert dE[(t > 0.5) & (t < 0.6)].max() < 0.12
+    assert dE[t > 0.7].max() > 0.3
     t_a = a.attrs["stop_time_s"] - 0.5
     t_b = b.attrs["stop_time_s"] - 0.5
-    assert abs(t_a - t_b) > 0.01, (t_a, t_b)  # measured 0.0196 s, 5x TRIP_TOL_S
+    # outside the models' agreement: more than twice TRIP_TOL_S (measured 0.0196 s, 5x)
+    assert abs(t_a - t_b) > 0.01, (t_a, t_b)
 
 
 def test_submodule_model_under_an_internal_sag():
@@ -130,10 +138,13 @@ def test_submodule_model_under_an_internal_sag():
     stop = ds.attrs["stop_time_s"]
     v_max = ds.v_max.values.max(axis=1) / vn
     above = np.nonzero(v_max > sc.control.v_sm_max)[0]
+    # at the first record above the criterion (one record interval, 1e-4 s = T_s)
     assert above.size > 0 and abs(t[above[0]] - stop) <= 1e-4 + 1e-9, (t[above[0]], stop)
     fault = (t > 0.5) & (t <= stop)
     spread = ((ds.v_max.values - ds.v_min.values) / ds.v_mean.values)[fault].max()
-    assert 0.005 < spread < 0.05, spread  # resolved submodules, kept together by sorting
+    # resolved submodules (above 0.5 %: an averaged arm would give 0), kept together by
+    # sorting: below 5 %, about twice the 2.6 % an inserted submodule gains between two sorts
+    assert 0.005 < spread < 0.05, spread
     ref = paper_scenario("internal_E", 2, "averaged", rec_dt=1e-4).with_(sim={"t_end": 2.0})
     dsa = ref.run().to_xarray()
     assert dsa.attrs["trip_cause"] == ds.attrs["trip_cause"]
