@@ -134,7 +134,13 @@ def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides
                 methods_given: list) -> int:
     """``mmcsim reproduce --robustness N``: the claims over N configurations."""
     from mmcsim.io.paths import check_output_folder
-    from mmcsim.sweep.robustness import robustness_study, summarise
+    from mmcsim.sweep.robustness import (
+        CLAIMS_CSV,
+        CLAIMS_FIGURE,
+        CONFIGS_CSV,
+        robustness_study,
+        summarise,
+    )
     from mmcsim.sweep.runner import run_sweep
 
     n = args.robustness
@@ -173,10 +179,10 @@ def _robustness(args: argparse.Namespace, scenarios: list[str] | None, overrides
     if f is not None:
         print(f"  fitted configuration {f['config']}: agreement {f['agree']}/{f['of']}, "
               f"{f['agree_held_out']}/{f['of_held_out']} on the held-out cells")
-    print(f"  results in {out} (claims.csv, configs.csv"
-          f"{', claims.png' if not args.no_figures else ''})")
+    print(f"  results in {out} ({CLAIMS_CSV}, {CONFIGS_CSV}"
+          f"{', ' + CLAIMS_FIGURE if not args.no_figures else ''})")
     if res.n_failed:
         print(f"  {res.n_failed} runs failed (outcome 'error' in results.csv); their "
-              "configurations are left out of claims.csv", file=sys.stderr)
+              f"configurations are left out of {CLAIMS_CSV}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK

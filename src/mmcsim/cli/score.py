@@ -71,7 +71,7 @@ def main(args: argparse.Namespace) -> int:
     from mmcsim.io.paths import check_output_folder, name_component
     from mmcsim.methods import method_label
     from mmcsim.studies.paper import PAPER_SCENARIOS
-    from mmcsim.sweep.score import score
+    from mmcsim.sweep.score import REPORT, SCORE_JSON, score
 
     check_run_options(args)
     if args.scheduler is not None:
@@ -81,8 +81,8 @@ def main(args: argparse.Namespace) -> int:
     scen = parse_scenarios(args.scenarios, tuple(s for s in PAPER_SCENARIOS if s != "rated"))
     folder = args.out or name_component("score_" + "_".join(method_label(m) for m in methods))
     out = check_output_folder(folder)
-    if (out / "score.json").exists() and not args.resume:
-        raise ValueError(f"{out / 'score.json'} exists: choose another --out, or --resume to "
+    if (out / SCORE_JSON).exists() and not args.resume:
+        raise ValueError(f"{out / SCORE_JSON} exists: choose another --out, or --resume to "
                          "finish it")
     t0 = time.perf_counter()
     res = score(methods, out, against=against, model=args.model, resolution=args.resolution,
@@ -96,5 +96,5 @@ def main(args: argparse.Namespace) -> int:
               f"{s[m]['clean']} without drift; map {mp['ride_through']}/{res['map']['points']} "
               f"ridden through, {mp['clean']} clean, harm {mp['harm']}")
     print(f"mmcsim score: {time.perf_counter() - t0:.0f} s; report in "
-          f"{Path(out) / 'report.md'}")
+          f"{Path(out) / REPORT}")
     return EXIT_OK

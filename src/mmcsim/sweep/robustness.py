@@ -79,6 +79,11 @@ class Parameter:
         return float(self.lo + (self.hi - self.lo) * u)
 
 
+#: The files :func:`summarise` writes into the study's folder.
+CLAIMS_CSV = "claims.csv"
+CONFIGS_CSV = "configs.csv"
+CLAIMS_FIGURE = "claims.png"
+
 #: The unstated parameters and their plausible ranges (chosen before any run, from ratings and
 #: the usual design rules of MMC control; ``docs/reproduction.md``, "Robustness").
 PARAMETERS: tuple[Parameter, ...] = (
@@ -312,10 +317,10 @@ def summarise(out_dir: str | Path, timing: str = "short", figure: bool = True) -
                          "claims_holding": sum(bool(judged[c][k.key]["holds"]) for k in CLAIMS)})
     best = max(cfg_rows, key=lambda r: (r["agree_fit"], r["agree"]), default=None)
     default = next((r for r in cfg_rows if r["config"] == "c000"), None)
-    _write_csv(out / "claims.csv", claim_rows, write_text_atomic)
-    _write_csv(out / "configs.csv", cfg_rows, write_text_atomic)
+    _write_csv(out / CLAIMS_CSV, claim_rows, write_text_atomic)
+    _write_csv(out / CONFIGS_CSV, cfg_rows, write_text_atomic)
     if figure and claim_rows and judged:
-        _figure(out / "claims.png", claim_rows, cfg_rows)
+        _figure(out / CLAIMS_FIGURE, claim_rows, cfg_rows)
     return {"claims": claim_rows, "configs": cfg_rows, "default": default, "fitted": best}
 
 

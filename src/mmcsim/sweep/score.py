@@ -37,6 +37,13 @@ from mmcsim.io._atomic import write_text_atomic
 from mmcsim.methods import method_key, method_label, method_spec, resolve_method
 from mmcsim.results.outcomes import OUTCOMES, SURVIVES, TRIPS
 
+#: The files :func:`score` writes into its folder (with the folders ``cases/``, ``map/`` and
+#: ``map_off/`` of its runs).
+SCORE_JSON = "score.json"
+COST_JSON = "cost.json"
+REPORT = "report.md"
+CASES_FIGURE = "cases.png"
+
 #: The columns of the case table, with their headings.
 CASE_FIGURES = (
     ("sim_outcome", "outcome"), ("peak_E_ul_rel", "peak E_u->l / E_arm,n"),
@@ -153,15 +160,15 @@ def score(methods, out: str | Path, against=(4, 5), model: str = "averaged",
                         for s in specs}},
         "summary": _summary(cases, specs),
     }
-    write_text_atomic(out / "score.json", json.dumps(result, indent=1, sort_keys=True) + "\n")
+    write_text_atomic(out / SCORE_JSON, json.dumps(result, indent=1, sort_keys=True) + "\n")
     timing = {"cost_ns_per_update": cost, "wall_s": time.perf_counter() - t0,
               "resumed": resumed, "machine": machine_line(),
               "note": "machine-dependent; not part of score.json"}
-    write_text_atomic(out / "cost.json", json.dumps(timing, indent=1) + "\n")
+    write_text_atomic(out / COST_JSON, json.dumps(timing, indent=1) + "\n")
     figs = [str(p) for p in map_figs if str(p).endswith((".png", ".pdf", ".svg"))]
     if figures:
-        figs.append(str(_case_figure(cases, specs, out / "cases.png")))
-    write_text_atomic(out / "report.md", report_markdown(result, timing, figs, out))
+        figs.append(str(_case_figure(cases, specs, out / CASES_FIGURE)))
+    write_text_atomic(out / REPORT, report_markdown(result, timing, figs, out))
     return result
 
 
