@@ -319,3 +319,21 @@ def test_parse_set_overrides():
         "control": {"protection": False}}
     with pytest.raises(ValueError, match="section.key=value"):
         parse_set_overrides(["t_end"])
+
+
+def test_a_prepared_export_carries_its_signals_rate_and_file_type(ds, tmp_path):
+    from mmcsim.io.export import prepare_export
+
+    ex = prepare_export(ds, "u_g,i_dc", 5000.0, "BINARY")
+    assert [c.name for c in ex.channels] == ["u_g_a", "u_g_b", "u_g_c", "i_dc"]
+    t, raw = ex.samples()
+    assert raw.shape == (4, t.size) and t.size == ex.n_recorded
+    write_comtrade(ex, tmp_path / "a", data_format="BINARY")
+    write_comtrade(ds, tmp_path / "b", signals="u_g,i_dc", rate=5000.0, data_format="BINARY")
+    assert (tmp_path / "a.dat").read_bytes() == (tmp_path / "b.dat").read_bytes()
+    with pytest.raises(ValueError, match="carries its own signals and rate"):
+        write_comtrade(ex, tmp_path / "c", signals="u_g", data_format="BINARY")
+    with pytest.raises(ValueError, match="prepared for BINARY, not CSV"):
+        write_signals_csv(ex, tmp_path / "c.csv")
+    with pytest.raises(ValueError, match="'fmt' = 'XLS' is not allowed"):
+        prepare_export(ds, fmt="XLS")

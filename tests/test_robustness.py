@@ -184,3 +184,10 @@ def test_cli_robustness_writes_the_claims_table(tmp_path, capsys):
                          (["--robustness", "2", "--methods", "4"], "'--methods'")):
         assert cli.main(["reproduce", "--out", str(tmp_path / "x"), *argv]) == 2
         assert needle in capsys.readouterr().err
+
+
+def test_a_claim_asserts_an_outcome_of_the_vocabulary():
+    from mmcsim.studies.claims import Claim
+
+    with pytest.raises(ValueError, match="'survive' is not allowed"):
+        Claim("x", "a misspelt outcome", ("ac_C",), (4,), "survive")

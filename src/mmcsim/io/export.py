@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from mmcsim._text import shown
 from mmcsim.io._chunks import n_resampled
 from mmcsim.io.budget import check, estimate_export
 from mmcsim.io.dataset import as_dataset
@@ -105,7 +106,7 @@ def prepare_export(
         the limits (:class:`mmcsim.io.budget.BudgetError`).
     """
     if fmt not in EXPORT_FORMATS:
-        raise ValueError(f"parameter 'fmt' = {fmt!r} is not allowed: must be one of "
+        raise ValueError(f"parameter 'fmt' = {shown(fmt)} is not allowed: must be one of "
                          f"{EXPORT_FORMATS}")
     ds = as_dataset(ds)
     chans = tuple(select_channels(ds, signals))

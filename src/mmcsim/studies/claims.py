@@ -64,6 +64,11 @@ class Claim:
     trip_window_s: tuple[float, float] | None = None
     source: str = ""
 
+    def __post_init__(self) -> None:
+        if self.outcome not in CLAIM_OUTCOMES:
+            raise ValueError(f"claim {self.key}: outcome {self.outcome!r} is not allowed: must "
+                             f"be one of {CLAIM_OUTCOMES}")
+
     @property
     def cells(self) -> tuple[tuple[str, int], ...]:
         """The (scenario, method) cells of the claim."""
