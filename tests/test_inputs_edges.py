@@ -27,7 +27,6 @@ from hypothesis import strategies as st  # noqa: E402
 from mmcsim import cli  # noqa: E402
 from mmcsim._text import LINE_MAX_CHARS  # noqa: E402
 
-SHORT = ["--set", "sim.t_end=0.06", "--set", "fault.t_start=0.02", "--set", "fault.t_clear=0.04"]
 #: For property tests that use function-scoped fixtures (capsys): each example reads what it
 #: printed, so the fixture's sharing between examples is harmless.
 SHARED_OK = [HealthCheck.function_scoped_fixture]
@@ -44,13 +43,6 @@ def refused(capsys, argv, *needles) -> str:
     for n in needles:
         assert n in err, (n, err)
     return err
-
-
-@pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = tmp_path_factory.mktemp("res") / "case"
-    assert cli.main(["run", "ac_C", *SHORT, "--out", str(out), "-q", "--no-figure"]) == 0
-    return out / "result.nc"
 
 
 @pytest.fixture(scope="module")
@@ -306,7 +298,8 @@ def test_a_damaged_sweep_table_is_refused_naming_file_and_line(kind, row, word, 
     against the study's grid before a map is drawn."""
     import re
 
-    from mmcsim.sweep.runner import OUTCOMES, check_sweep_folder
+    from mmcsim.results.outcomes import OUTCOMES
+    from mmcsim.sweep.runner import check_sweep_folder
 
     if word in OUTCOMES or word.lower() in ("nan", "inf", "infinity"):
         word += "x"  # a known outcome, or a number

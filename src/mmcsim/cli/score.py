@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK
+from mmcsim.cli._common import EXIT_CODES_HELP, EXIT_OK, parse_methods, parse_scenarios
 
 NAME = "score"
 HELP = "put a reference method through the standard cases and maps (a scorecard)"
@@ -69,24 +69,20 @@ def main(args: argparse.Namespace) -> int:
     """
     from mmcsim.cli.sweep import check_run_options
     from mmcsim.io.paths import check_output_folder, name_component
-    from mmcsim.methods import method_label, method_spec
+    from mmcsim.methods import method_label
     from mmcsim.studies.paper import PAPER_SCENARIOS
-    from mmcsim.sweep.score import score
+    from mmcsim.sweep.score import REPORT, SCORE_JSON, score
 
     check_run_options(args)
     if args.scheduler is not None:
         args.backend = "dask"
-    methods = [method_spec(m) for m in args.methods]
-    against = [method_spec(m.strip()) for m in str(args.against).split(",") if m.strip()]
-    scen = [x.strip() for x in args.scenarios.split(",")] if args.scenarios else None
-    for x in scen or []:
-        if x not in PAPER_SCENARIOS or x == "rated":
-            raise ValueError(f"parameter '--scenarios' contains {x!r}: allowed are "
-                             f"{', '.join(s for s in PAPER_SCENARIOS if s != 'rated')}")
+    methods = [spec for m in args.methods for spec in parse_methods(m, "METHOD")]
+    against = list(parse_methods(args.against, "--against"))
+    scen = parse_scenarios(args.scenarios, tuple(s for s in PAPER_SCENARIOS if s != "rated"))
     folder = args.out or name_component("score_" + "_".join(method_label(m) for m in methods))
     out = check_output_folder(folder)
-    if (out / "score.json").exists() and not args.resume:
-        raise ValueError(f"{out / 'score.json'} exists: choose another --out, or --resume to "
+    if (out / SCORE_JSON).exists() and not args.resume:
+        raise ValueError(f"{out / SCORE_JSON} exists: choose another --out, or --resume to "
                          "finish it")
     t0 = time.perf_counter()
     res = score(methods, out, against=against, model=args.model, resolution=args.resolution,
@@ -100,5 +96,5 @@ def main(args: argparse.Namespace) -> int:
               f"{s[m]['clean']} without drift; map {mp['ride_through']}/{res['map']['points']} "
               f"ridden through, {mp['clean']} clean, harm {mp['harm']}")
     print(f"mmcsim score: {time.perf_counter() - t0:.0f} s; report in "
-          f"{Path(out) / 'report.md'}")
+          f"{Path(out) / REPORT}")
     return EXIT_OK
