@@ -13,6 +13,9 @@ Blocks
 - SRF-PLL on the normalised positive-sequence q component: :mod:`mmcsim.control.pll`.
 - Resonant terms and PI+R: :mod:`mmcsim.control.resonant`.
 - Gain design: :mod:`mmcsim.control.design`.
+
+:func:`block_array` declares a block's state or parameter array as a field of a record, so a
+controller's records hold each block's array under a name of its own.
 """
 
 from mmcsim.control.design import (
@@ -98,6 +101,7 @@ from mmcsim.control.sequence import (
     seq_step,
     seq_update,
 )
+from mmcsim.records import Var
 
 __all__ = [
     # pi
@@ -177,4 +181,30 @@ __all__ = [
     "pll_bandwidth_hz",
     "rl_effective_plant",
     "settling_time_2pct",
+    # records
+    "block_array",
 ]
+
+
+def block_array(name: str, size: int, description: str, rows: int = 0) -> Var:
+    """A block's state or parameter array as a record field.
+
+    Parameters
+    ----------
+    name : str
+        Field name.
+    size : int
+        Length of the block's array (its ``*_STATE_SIZE`` or ``*_PAR_SIZE``).
+    description : str
+        What the array holds (one line).
+    rows : int
+        0: one array; n > 0: one array per phase, a field of shape ``(n, size)``.
+
+    Returns
+    -------
+    Var
+        The declaration, dimensions ``(name_i,)`` or ``("phase", name_i)``.
+    """
+    shape = (rows, size) if rows else (size,)
+    dims = ("phase", f"{name}_i") if rows else (f"{name}_i",)
+    return Var(name, "", description, shape, dims=dims)
