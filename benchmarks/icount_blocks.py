@@ -26,8 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
-from mmcsim.control.controller import _seq_phasors
 from mmcsim.control.filters import sos_step
+from mmcsim.control.grid_side import sequence_phasors
 from mmcsim.control.interface import control_step
 from mmcsim.control.pi import pi_step, pi_step_lim
 from mmcsim.control.pll import pll_step
@@ -234,7 +234,8 @@ def d_seq(K, cs, cp, x3, theta):
     ct = math.cos(theta)  # once per sample in controller_step (the "cos+sin of theta" block)
     st = math.sin(theta)
     for _k in range(K):
-        a, b, c = _seq_phasors(cs.seq_ug, cp.seq, x3[0], x3[1], x3[2], ct, st, cs.seq_out)
+        a, b, c = sequence_phasors(cs.sync.u_g, cp.sync.seq, x3[0], x3[1], x3[2], ct, st,
+                                   cs.sync.out)
         s += a.real
     return s
 
@@ -242,8 +243,8 @@ def d_seq(K, cs, cp, x3, theta):
 @njit(cache=True, _nrt=False)
 def d_pll(K, cs, cp, re, im):
     for k in range(K):
-        pll_step(cs.pll, cp.pll, re, im + 1e-12 * k)
-    return cs.pll[0]
+        pll_step(cs.sync.pll, cp.sync.pll, re, im + 1e-12 * k)
+    return cs.sync.pll[0]
 
 
 @njit(cache=True, _nrt=False)
@@ -261,7 +262,7 @@ def d_current_ref(K, cp, frt, u_pos):
 def d_pir_cc(K, cs, cp, e):
     s = 0.0
     for _k in range(K):
-        s += pir_step(cs.cc_a, cp.cc, e)
+        s += pir_step(cs.i_s.alpha, cp.i_s.pir, e)
     return s
 
 
@@ -269,7 +270,7 @@ def d_pir_cc(K, cs, cp, e):
 def d_notch(K, cs, cp, x):
     s = 0.0
     for k in range(K):
-        s += sos_step(cs.nf_Et, cp.notch, x + 1e-3 * k)
+        s += sos_step(cs.E_f.E_t, cp.E.notch, x + 1e-3 * k)
     return s
 
 
@@ -277,7 +278,7 @@ def d_notch(K, cs, cp, x):
 def d_pi(K, cs, cp, e):
     s = 0.0
     for _k in range(K):
-        s += pi_step(cs.pi_Eab, cp.pi_Eh, e)
+        s += pi_step(cs.E.E_ab, cp.E.pi_h, e)
     return s
 
 
@@ -323,19 +324,19 @@ def d_refcalc(K, fn, m_in, m_par, m_state, m_out):
 
 @njit(cache=True, _nrt=False)
 def d_headroom(K, cs, cp, Ud_p, Ud_n, Is_p, Is_n, I_dc, Et, Eab, Eac, Eul):
-    hd = cs.lim_head
+    hd = cs.refcalc.head
     for k in range(K):
-        arm_mean_energies(Et + 1e-9 * k, Eab, Eac, Eul, cs.lim_Ebar)
-        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.u0, cs.lim_Ebar, cp.lim_par, hd)
+        arm_mean_energies(Et + 1e-9 * k, Eab, Eac, Eul, cs.refcalc.E_bar)
+        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.U0.U0, cs.refcalc.E_bar, cp.lim_par, hd)
     return hd[0]
 
 
 @njit(cache=True, _nrt=False)
-def d_u0(K, cs, cp, P_ul, I_dc, U0max):
+def d_u0(K, cs, cp, P_ul, I_dc, U0max):  # the U_diff^0DC loop's records
     s = 0.0
     for k in range(K):
         e0 = udiff0_estimate(P_ul, I_dc, cp.I_dc_min)
-        s += pi_step_lim(cs.pi_u0, cp.pi_u0, e0 + 1e-9 * k, -U0max, U0max)
+        s += pi_step_lim(cs.pi, cp.pi, e0 + 1e-9 * k, -U0max, U0max)
     return s
 
 
@@ -343,7 +344,7 @@ def d_u0(K, cs, cp, P_ul, I_dc, U0max):
 def d_pir_ac(K, cs, cp, e):
     s = 0.0
     for _k in range(K):
-        s += pir_step(cs.ac[0], cp.ac, e)
+        s += pir_step(cs.i_sum.pir[0], cp.i_sum.pir, e)
     return s
 
 
@@ -448,8 +449,8 @@ def run_blocks(args, cnt) -> None:
     cnt.measure(f"ctrl: sequence extraction (x3 per sample) calls={K}", d_seq, K, cs, cp,
                 meas["u_g"].copy(), theta)
     cnt.measure(f"ctrl: PLL calls={K}", d_pll, K, cs, cp, Ug_p.real, Ug_p.imag)
-    cnt.measure(f"ctrl: grid current reference + FRT lookup calls={K}", d_current_ref, K, cp,
-                cs_ctrl.frt, abs(Ug_p))
+    cnt.measure(f"ctrl: grid current reference + FRT lookup calls={K}", d_current_ref, K,
+                cp["I_s_ref"], cs_ctrl.frt, abs(Ug_p))
     cnt.measure(f"ctrl: cos+sin of theta calls={K}", d_cossin, K, theta)
     cnt.measure(f"ctrl: PR grid current (x2 per sample) calls={K}", d_pir_cc, K, cs, cp, 1.0)
     cnt.measure(f"ctrl: notch cascade (x6 per sample) calls={K}", d_notch, K, cs, cp,
@@ -458,15 +459,15 @@ def run_blocks(args, cnt) -> None:
     cnt.measure(f"ctrl: leg AC powers (3 phases) calls={K}", d_leg_power, K, Ud_p, Ud_n, 0j,
                 Is_p, Is_n)
     cnt.measure(f"ctrl: U_diff0 bound calls={K}", d_u0_bound, K, cp["U_dc"], Ud_p, Ud_n,
-                cp["U0_margin"], float(meas["v_sum"].mean()))
+                cp["U0"]["margin"], float(meas["v_sum"].mean()))
     cnt.measure(f"ctrl: reference method ({method_at(cs_ctrl.method).name}) calls={K}", d_refcalc,
                 K, cs_ctrl.method, cs_ctrl.m_in[0], cs_ctrl.m_par, cs_ctrl.m_state,
                 cs_ctrl.m_out[0])
     cnt.measure(f"ctrl: limiter headroom (mean arm energies + per-phase I_max) calls={K}",
                 d_headroom, K, cs, cp, Ud_p, Ud_n, Is_p, Is_n, I_dc, float(sig["E_t_f"]),
                 float(sig["E_ab_f"]), float(sig["E_ac_f"]), sig["E_ul_f"].copy())
-    cnt.measure(f"ctrl: U_diff0 estimate + PI calls={K}", d_u0, K, cs, cp, P_ul, I_dc,
-                float(sig["U0dc_max"]))
+    cnt.measure(f"ctrl: U_diff0 estimate + PI calls={K}", d_u0, K, cs["U0"], cp["U0"], P_ul,
+                I_dc, float(sig["U0dc_max"]))
     cnt.measure(f"ctrl: PR additive current (x3 per sample) calls={K}", d_pir_ac, K, cs, cp,
                 1.0)
     if args.submodule:
