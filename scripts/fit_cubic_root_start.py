@@ -1,4 +1,4 @@
-"""Fit the polynomial of ``mmcsim.refcalc.vertical._cubic_root_h`` (docs/theory.md section 4).
+"""Fit the polynomial of ``mmcsim.refcalc.linalg3._cubic_root_h`` (docs/theory.md section 4).
 
 h(s) in [1/2, 1/sqrt(3)] solves h^2 (3 + 2 s h) = 1 for s in [0, 1]; x = -1/2 - s h is then the
 smallest root of 4x^3 - 3x = r with s = sqrt((1 - r)/2), i.e. cos(acos(r)/3 + 2 pi/3). h is

@@ -131,7 +131,7 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
     """Each column of the method matrix is the identity (``_method_ac_power``) at one unit
     unknown, to the last bit (Methods 0-3 write the entries out for U_sum = 0; a zero entry
     may differ in its sign only). Random points, and points with exact zeros."""
-    from mmcsim.refcalc.vertical import _build_matrix, _method_ac_power
+    from mmcsim.refcalc.power_identity import _build_matrix, _method_ac_power
 
     r = np.random.default_rng(77)
     M = np.empty((3, 4))
@@ -158,12 +158,8 @@ def test_register_paths_are_the_array_kernels_bit_for_bit():
     ``_solve_refined``), step by step in the same order: the same currents and sigma_min to the
     last bit on unlimited, regular points.
     """
-    from mmcsim.refcalc.vertical import (
-        _build_matrix,
-        _factor,
-        _smallest_sv,
-        _solve_refined,
-    )
+    from mmcsim.refcalc.linalg3 import _factor, _smallest_sv, _solve_refined
+    from mmcsim.refcalc.power_identity import _build_matrix
 
     r = np.random.default_rng(2024)
     M = np.empty((3, 4))
@@ -546,7 +542,7 @@ def test_smallest_singular_value_against_lapack(n):
     polynomial is only known to |d sigma| ~ sqrt(eps) sigma_max^2 / sigma_min (docs/theory.md
     section 4); required: 20 sqrt(eps) = 3e-7 in those units.
     """
-    from mmcsim.refcalc.vertical import _smallest_sv
+    from mmcsim.refcalc.linalg3 import _smallest_sv
 
     gen = np.random.default_rng(7)
     for k in range(3000):
@@ -576,7 +572,7 @@ def test_cubic_root_start_against_trigonometric_form():
     (fit error 9e-12; the Newton polish of the eigenvalue takes it on to rounding level), and
     h must be the root of h^2 (3 + 2 s h) = 1 (Newton's method in long double) to 1e-11.
     """
-    from mmcsim.refcalc.vertical import _cubic_root_h
+    from mmcsim.refcalc.linalg3 import _cubic_root_h
 
     r = np.r_[-1.0, 1.0, np.linspace(-1.0, 1.0, 20_001), 1.0 - np.logspace(-16, 0, 200)]
     s = np.sqrt(0.5 * (1.0 - r))
@@ -595,7 +591,7 @@ def test_cubic_root_start_against_trigonometric_form():
 def test_truncated_svd_solve_against_lapack(n):
     """The one-sided Jacobi truncated-SVD solution against numpy's lstsq with the same rank
     tolerance, on full-rank, rank-2 and rank-1 matrices (dropped singular values 1e-13)."""
-    from mmcsim.refcalc.vertical import _svd_solve
+    from mmcsim.refcalc.linalg3 import _svd_solve
 
     gen = np.random.default_rng(11)
     W = np.empty((4, 4))

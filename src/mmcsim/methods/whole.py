@@ -68,6 +68,7 @@ from numba import njit
 
 from mmcsim.methods.interface import ReferenceMethod, state_matrix
 from mmcsim.methods.joint import joint_params
+from mmcsim.refcalc.linalg3 import _smallest_eig_gram
 from mmcsim.refcalc.method5 import (
     O5_LIMITED,
     O5_U0,
@@ -77,19 +78,16 @@ from mmcsim.refcalc.method5 import (
     method5_core_prox_zero,
 )
 from mmcsim.refcalc.method5_zero_phase import trust_region_2x2
-from mmcsim.refcalc.sequences import phase_phasor
-from mmcsim.refcalc.udiff0 import udiff0_bound
-from mmcsim.refcalc.vertical import (
+from mmcsim.refcalc.power_identity import (
     _EA,
-    CLIP,
     _method_ac_power,
-    _sc,
-    _sf,
-    _smallest_eig_gram,
     _unit_current_powers,
     leg_power_phase,
     vertical_power_phase,
 )
+from mmcsim.refcalc.sequences import phase_phasor
+from mmcsim.refcalc.udiff0 import udiff0_bound
+from mmcsim.refcalc.vertical import CLIP, _sc, _sf
 
 #: Cost scale of U_z as a fraction of U_diff^0DC's rated range ``U_ref`` (Method 5's scale,
 #: the arm voltage headroom at the rated point, a peak value): U_z is an RMS phasor, so
@@ -137,7 +135,7 @@ def dc_shift(U_z, Is_p, Is_n, U_dc, d):
     r"""DC additive current shifts that keep every leg's power with a zero-sequence U_z.
 
     :math:`U_z` adds the leg power :math:`p^k = -\mathrm{Re}(U_z \overline{I_s^k})` to phase k
-    (:func:`~mmcsim.refcalc.vertical.leg_power_phase`); the DC current cancels its zero-sum
+    (:func:`~mmcsim.refcalc.power_identity.leg_power_phase`); the DC current cancels its zero-sum
     part, :math:`\delta^k = -(p^k - \bar p)/U_{dc}` (:math:`\bar p = 0` for a grid current
     without zero sequence). The sum of the shifts is zero, so the DC power is the controller's.
 
@@ -165,8 +163,8 @@ def vertical_powers(Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, U_zero, Isum_p, I
     r"""Vertical power of each phase for an allocation: Method 4's model and a zero sequence.
 
     :math:`P^k = -2\mathrm{Re}\{(E^k + U^0)\overline{I^k}\} - 2 U_{diff}^{0DC} I_{dc}^k`: the
-    Method-4 AC part of :func:`~mmcsim.refcalc.vertical._method_ac_power` plus the identity's
-    zero-sequence and DC terms (:func:`~mmcsim.refcalc.vertical.vertical_power_phase`).
+    Method-4 AC part of :func:`~mmcsim.refcalc.power_identity._method_ac_power` plus the identity's
+    zero-sequence and DC terms (:func:`~mmcsim.refcalc.power_identity.vertical_power_phase`).
 
     Parameters
     ----------

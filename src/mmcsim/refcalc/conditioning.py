@@ -1,6 +1,6 @@
 r"""Conditioning of the reference methods over sag space, and the grid current behind it.
 
-A method's matrix (:func:`mmcsim.refcalc.vertical.method_matrix`) depends on the grid voltage
+A method's matrix (:func:`mmcsim.refcalc.power_identity.method_matrix`) depends on the grid voltage
 sequences, on the grid current the controller injects and, through the differential voltage
 :math:`U_{diff} = U_g + Z_{eq} I_s`, on the phase reactor and arm impedances. This module
 evaluates that dependence the way the controller sees it:

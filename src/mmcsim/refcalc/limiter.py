@@ -55,8 +55,10 @@ gives the derivation and the comparison on the case studies):
    the vertical integrators then (conditional integration).
    ``out[8]`` is the scale factor, ``out[9]`` the delivered fraction ``1 - und/||b||``.
 
-The matrix, the solvers and the identity are those of :mod:`mmcsim.refcalc.vertical` (one
-implementation of each formula).
+The identity and the matrix are those of :mod:`mmcsim.refcalc.power_identity`, the solve
+(normalisation, sigma_min, the exact, minimum-norm, truncated-SVD or damped solution) is the
+reference kernel's, :func:`mmcsim.refcalc.vertical._method_solve` (one implementation of each
+formula).
 """
 
 from __future__ import annotations
@@ -66,23 +68,18 @@ import math
 import numpy as np
 from numba import njit
 
+from mmcsim.refcalc.power_identity import _matrix_rows, _method_ac_power
 from mmcsim.refcalc.sequences import phase_phasor
 from mmcsim.refcalc.vertical import (
     CLIP,
     RCOND,
-    _cofactor_solve_refined,
-    _cofactors3,
-    _gram_col,
-    _lq_rows,
-    _lq_solve_refined,
     _mag,
-    _matrix_rows,
-    _method_ac_power,
+    _matrix_scale,
+    _method_solve,
     _norm3,
+    _sanitised_point,
     _sc,
     _sf,
-    _smallest_eig_gram,
-    _svd_solve,
 )
 
 #: Rules for bringing a method's solution inside the per-phase limits.
@@ -475,10 +472,11 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
 def _phase_levers(M, g):
     """|w_k| with P^k = Re(I^k w_k): the power per ampere of each phase (from the identity).
 
-    Read off the method's matrix before its normalisation (:func:`_build_matrix`): its columns
-    2 and 3 are the powers of I_sum+ = 1 and I_sum+ = j, so g_k = |(M[k, 2], M[k, 3])|, the
-    same values as from :func:`mmcsim.refcalc.vertical._unit_current_powers` to the last bit
-    (tested) without evaluating the identity a second time.
+    Read off the method's matrix before its normalisation
+    (:func:`mmcsim.refcalc.power_identity._build_matrix`): its columns 2 and 3 are the powers
+    of I_sum+ = 1 and I_sum+ = j, so g_k = |(M[k, 2], M[k, 3])|, the same values as from
+    :func:`mmcsim.refcalc.power_identity._unit_current_powers` to the last bit (tested)
+    without evaluating the identity a second time.
     """
     for k in range(3):
         g[k] = _phase_lever((M[k, 0], M[k, 1], M[k, 2], M[k, 3]))
@@ -488,39 +486,6 @@ def _phase_levers(M, g):
 def _phase_lever(row):
     """|w_k| of :func:`_phase_levers` from the row (4 entries) of phase k: the one formula."""
     return math.sqrt(row[2] * row[2] + row[3] * row[3])
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _damped_coefficients(g00, g11, g22, g01, g02, g12, l2, bn0, bn1, bn2):
-    """Cholesky solve c = (G + l2 I)^{-1} bn, G = M M^T (entries g..); the damped y is M^T c.
-
-    Returns (ok, c0, c1, c2); ``ok`` is False when G + l2 I has no positive pivot (then the
-    damped solution is zero). The one damped solve, in scalars (the limiter's register path).
-    """
-    g00 += l2
-    g11 += l2
-    g22 += l2
-    if not g00 > 0.0:
-        return False, 0.0, 0.0, 0.0
-    l00 = math.sqrt(g00)
-    l10 = g01 / l00
-    l20 = g02 / l00
-    d1 = g11 - l10 * l10
-    if not d1 > 0.0:
-        d1 = 1e-300
-    l11 = math.sqrt(d1)
-    l21 = (g12 - l20 * l10) / l11
-    d2 = g22 - l20 * l20 - l21 * l21
-    if not d2 > 0.0:
-        d2 = 1e-300
-    l22 = math.sqrt(d2)
-    z0 = bn0 / l00
-    z1 = (bn1 - l10 * z0) / l11
-    z2 = (bn2 - l20 * z0 - l21 * z1) / l22
-    c2 = z2 / l22
-    c1 = (z1 - l21 * c2) / l11
-    c0 = (z0 - l10 * c1 - l20 * c2) / l00
-    return True, c0, c1, c2
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -546,14 +511,8 @@ def limited_reference_core(
     for i in range(REF_OUT_SIZE):
         out[i] = 0.0
     out[8] = 1.0
-    Ug_p = _sc(Ug_p)
-    Ug_n = _sc(Ug_n)
-    Ud_p = _sc(Ud_p)
-    Ud_n = _sc(Ud_n)
-    Is_p = _sc(Is_p)
-    Is_n = _sc(Is_n)
-    Z_arm = _sc(Z_arm)
-    u0 = 0.0 if method == 0 else _sf(U0dc)
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, bmax0 = _sanitised_point(
+        method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, b)
     for k in range(3):
         im = I_max[k]
         if im != im or im < 0.0:
@@ -564,11 +523,6 @@ def limited_reference_core(
     imx0 = col[0]
     imx1 = col[1]
     imx2 = col[2]
-    bmax0 = 0.0
-    for k in range(3):
-        b[k] = _sf(P_ref[k]) + 2.0 * u0 * _sf(I_dc[k])
-        if abs(b[k]) > bmax0:
-            bmax0 = abs(b[k])
     bnorm = _norm3(b, bmax0)  # norm of the (unclipped) request
     if method < 0 or method > 4:
         out[6] = bnorm
@@ -579,12 +533,6 @@ def limited_reference_core(
     clipped = False
     for k in range(3):
         res[k] = b[k]
-    # the matrix, its factors and the solution in scalars (registers), as in the reference
-    # kernel's paths (vertical._reference_core): the same helpers in the same order as the
-    # array kernels (_build_matrix, _factor, _smallest_sv, _solve_refined), so bit for bit
-    # those (checked on typical and extreme points, every rule and method); the singular case
-    # (truncated SVD) runs on the arrays.
-    # The scratch M, A, v, bn and y serve that case and the tail; betas and g are unused.
     r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
     if rule == RULE_CLIP:
         for k in range(3):
@@ -597,74 +545,20 @@ def limited_reference_core(
             elif res[k] < -cap:
                 res[k] = -cap
                 clipped = True
-    s = 0.0
-    for rk in (r0, r1, r2):
-        for j in range(n):
-            a = abs(rk[j])
-            if a > s:
-                s = a
-    if not s > 0.0 or not s < np.inf:
-        out[6] = bnorm
-        out[7] = 1.0
-        out[8] = 0.0
-        return
-    r0 = (r0[0] / s, r0[1] / s, r0[2] / s, r0[3] / s)
-    r1 = (r1[0] / s, r1[1] / s, r1[2] / s, r1[3] / s)
-    r2 = (r2[0] / s, r2[1] / s, r2[2] / s, r2[3] / s)
-    fro = 0.0
-    for rk in (r0, r1, r2):
-        for j in range(n):
-            fro += rk[j] * rk[j]
-    fro = math.sqrt(fro)
     bmax = 0.0
     for k in range(3):
         if abs(res[k]) > bmax:
             bmax = abs(res[k])
-    bn0 = res[0] / bmax if bmax > 0.0 else 0.0
-    bn1 = res[1] / bmax if bmax > 0.0 else 0.0
-    bn2 = res[2] / bmax if bmax > 0.0 else 0.0
-    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for j in range(n):
-        g = _gram_col(g, r0[j], r1[j], r2[j])
-    if n == 3:
-        c00, c01, c02, c10, c11, c12, c20, c21, c22, r_prod = _cofactors3(
-            r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
-        q0, q1, q2, lq = r0, r1, r2, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    else:
-        q0, q1, q2, lq = _lq_rows(r0, r1, r2)
-        r_prod = lq[0] * lq[2] * lq[5]
-        c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
-    a_prod = abs(r_prod)
-    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], a_prod * a_prod)
-    singular = r_prod == 0.0 or smin <= rcond * fro
-    y0 = y1 = y2 = y3 = 0.0
-    if rule == RULE_DAMP:
-        # lambda in the normalised units: M/s (b/bmax cancels)
-        lam_n = lam / s
-        ok, c0, c1, c2 = _damped_coefficients(g[0], g[1], g[2], g[3], g[4], g[5],
-                                              lam_n * lam_n, bn0, bn1, bn2)
-        if ok:
-            y0 = r0[0] * c0 + r1[0] * c1 + r2[0] * c2
-            y1 = r0[1] * c0 + r1[1] * c1 + r2[1] * c2
-            y2 = r0[2] * c0 + r1[2] * c1 + r2[2] * c2
-            if n == 4:
-                y3 = r0[3] * c0 + r1[3] * c1 + r2[3] * c2
-    elif singular:
-        for j in range(4):
-            M[0, j] = r0[j]
-            M[1, j] = r1[j]
-            M[2, j] = r2[j]
-        bn[0], bn[1], bn[2] = bn0, bn1, bn2
-        _svd_solve(M, n, bn, y, rcond, A, v)
-        y0, y1, y2 = y[0], y[1], y[2]
-        if n == 4:
-            y3 = y[3]
-    elif n == 3:
-        y0, y1, y2 = _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22,
-                                             1.0 / r_prod, r0[0], r0[1], r0[2], r1[0], r1[1],
-                                             r1[2], r2[0], r2[1], r2[2], bn0, bn1, bn2)
-    else:
-        y0, y1, y2, y3 = _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, bn0, bn1, bn2)
+    # the solve of the reference kernel (vertical._method_solve), dividing by the scales
+    s, ok = _matrix_scale(n, r0, r1, r2, False)
+    if not ok:  # no authority
+        out[6] = bnorm
+        out[7] = 1.0
+        out[8] = 0.0
+        return
+    (_inv_s, _r0, _r1, _r2, _bn0, _bn1, _bn2, y0, y1, y2, y3, smin,
+     singular) = _method_solve(n, r0, r1, r2, s, res[0], res[1], res[2], bmax, False,
+                               rule == RULE_DAMP, lam, rcond, M, A, v, bn, y)
     y[0] = y0
     y[1] = y1
     y[2] = y2

@@ -12,7 +12,7 @@ arrays, so the controller can call them from compiled code.
 
 Recommended signal flow (each control step): solve the AC references with the present
 :math:`U_{diff}^{0DC}` (:func:`mmcsim.refcalc.vertical.ac_additive_reference`), compute the
-undelivered power vector (:func:`mmcsim.refcalc.vertical.undelivered_power`), take
+undelivered power vector (:func:`mmcsim.refcalc.power_identity.undelivered_power`), take
 ``e = udiff0_estimate(res, I_dc, I_dc_min)`` (the extra :math:`U_{diff}^{0DC}` that would deliver
 its zero-sequence part) and ``U0dc`` from a PI on ``e`` (gains :data:`KP_PAPER`,
 :data:`KI_PAPER`, limits ``+-U0max``; the controller uses the project's one PI,

@@ -1,41 +1,27 @@
-r"""Vertical (upper-to-lower) power references: Methods 0-4 of the paper (Sections IV-V).
+r"""Methods 0-4 of the paper (Sections IV-V): the AC additive currents for the vertical powers.
 
-Everything in this module is derived from one identity (``docs/theory.md``, eq:Pu_l_abc):
-
-.. math::
-
-    P_{u\to l}^k = -2\,\mathrm{Re}\{U_{diff}^k \overline{I_{sum}^k}\}
-                   + \tfrac12\,\mathrm{Re}\{U_{sum}^k \overline{I_s^k}\}
-                   - 2\,U_{diff}^{0DC} I_{sum}^{kDC},
-
-with RMS phasors and :math:`X^k = X^+ e^{j\alpha_k} + X^- e^{-j\alpha_k}`. A method chooses the
-voltage that stands for :math:`U_{diff}` (grid voltage :math:`U_g` for Methods 0-1, differential
-voltage for 2-4) and whether the :math:`U_{sum}` term is kept (Method 4, with
-:math:`U_{sum}^\pm = -2 Z_{arm} I_{sum}^\pm`, eq:Usum_new) or neglected (Methods 0-3). The AC part
-of the identity is then linear in the real unknowns
-
-.. math::
-
-    x = [\mathrm{Re}\,I_{sum}^-,\ \mathrm{Im}\,I_{sum}^-,\ \mathrm{Re}\,I_{sum}^+,\
-         \mathrm{Im}\,I_{sum}^+]
-      = [I_{sum}^-\cos\phi_{sum}^-,\ I_{sum}^-\sin\phi_{sum}^-,\ I_{sum}^+\cos\phi_{sum}^+,\
-         I_{sum}^+\sin\phi_{sum}^+],
-
-and its matrix (eq:matrix) is obtained here by evaluating the identity on unit unknowns, never
-from the printed closed forms. Methods 0, 2, 4 impose :math:`\mathrm{Im}\,I_{sum}^+ = 0` and solve
-the 3x3 system; Methods 1, 3 take the minimum-norm (Moore-Penrose) solution over all four
-unknowns. The frame in which :math:`\mathrm{Im}\,I_{sum}^+ = 0` is imposed is the frame of the
-phasors passed in; the controller passes phasors in the PLL frame aligned with :math:`U_g^+`.
+Each method's model of the vertical power identity (:mod:`mmcsim.refcalc.power_identity`:
+the voltage standing for :math:`U_{diff}`, with or without the :math:`U_{sum}` term) is linear
+in the real unknowns
+:math:`x = [\mathrm{Re}\,I_{sum}^-,\ \mathrm{Im}\,I_{sum}^-,\ \mathrm{Re}\,I_{sum}^+,\
+\mathrm{Im}\,I_{sum}^+]`, with the method's matrix :math:`M` (eq:matrix,
+:func:`~mmcsim.refcalc.power_identity.method_matrix`). Methods 0, 2, 4 impose
+:math:`\mathrm{Im}\,I_{sum}^+ = 0` and solve the 3x3 system; Methods 1, 3 take the
+minimum-norm (Moore-Penrose) solution over all four unknowns. The frame in which
+:math:`\mathrm{Im}\,I_{sum}^+ = 0` is imposed is the frame of the phasors passed in; the
+controller passes phasors in the PLL frame aligned with :math:`U_g^+`.
 
 Solution, limit and diagnostics (used identically by every entry point):
 
 - Right-hand side :math:`b = P_{ref} + 2 U_{diff}^{0DC} I^{DC}` (:math:`U_{diff}^{0DC}` is ignored,
   i.e. taken as 0, by Method 0), so that :math:`M x - 2 U_{diff}^{0DC} I^{DC} = P_{ref}`
   (the corrected eq:final_Ref).
-- The matrix and :math:`b` are normalised by their largest entries; the 3x3 system is solved
-  by its adjugate (Cramer's rule), the 3x4 one by an LQ factorisation :math:`M = LQ`
-  (Gram-Schmidt applied twice; minimum-norm solution :math:`Q^T L^{-1} b`), each with one
-  step of iterative refinement.
+- The matrix and :math:`b` are normalised by their largest entries (multiplied by their
+  reciprocals: a largest entry at or below :data:`TINY` counts as zero, a matrix without
+  authority gives no current and the *singular* flag); the 3x3 system is solved by its
+  adjugate (Cramer's rule), the 3x4 one by an LQ factorisation :math:`M = LQ` (Gram-Schmidt
+  applied twice; minimum-norm solution :math:`Q^T L^{-1} b`), each with one step of iterative
+  refinement.
 - The smallest singular value :math:`\sigma_{min}` is computed from
   :math:`\sigma_1\sigma_2\sigma_3 = |\det M|` (3x3) or :math:`|l_{11} l_{22} l_{33}|` (3x4), the
   closed-form (trigonometric) eigenvalues of :math:`M M^T` and Newton's method on its
@@ -53,6 +39,13 @@ Solution, limit and diagnostics (used identically by every entry point):
 - Inputs are sanitised: non-finite numbers become 0, magnitudes are clipped to :data:`CLIP`, a
   negative or NaN ``I_max`` acts as 0 and an infinite one as :data:`CLIP`. No output is ever NaN
   or inf.
+
+The solve (normalisation, :math:`\sigma_{min}`, the exact, minimum-norm or truncated-SVD
+solution) is :func:`_matrix_scale` and :func:`_method_solve`, shared with the AC additive
+current limiter (:func:`mmcsim.refcalc.limiter.limited_reference_core`, which adds its damped
+rule and its per-phase limits and normalises by dividing instead); the linear algebra is
+:mod:`mmcsim.refcalc.linalg3`. The identity, the method matrices and the delivered power are
+defined in :mod:`mmcsim.refcalc.power_identity` and importable from here as well.
 """
 
 from __future__ import annotations
@@ -62,6 +55,60 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from mmcsim.refcalc.linalg3 import (
+    _cofactor_solve_refined,
+    _cofactors3,
+    _damped_coefficients,
+    _gram_col,
+    _lq_rows,
+    _lq_solve_refined,
+    _smallest_eig_gram,
+    _svd_solve,
+)
+from mmcsim.refcalc.power_identity import (
+    _EA,
+    GRID_VOLTAGE_METHODS,
+    METHOD_NAMES,
+    PINV_METHODS,
+    _check_method,
+    _matrix_rows,
+    delivered_power,
+    leg_power_phase,
+    matrix_diagnostics,
+    method_matrix,
+    undelivered_power,
+    vertical_power_phase,
+)
+
+# names that Method 5's modules import from here (defined in power_identity)
+from mmcsim.refcalc.power_identity import _build_matrix as _build_matrix
+from mmcsim.refcalc.power_identity import _method_ac_power as _method_ac_power
+from mmcsim.refcalc.power_identity import _unit_current_powers as _unit_current_powers
+
+__all__ = [
+    "CLIP",
+    "GRID_VOLTAGE_METHODS",
+    "METHOD_NAMES",
+    "OUT_SIZE",
+    "PINV_METHODS",
+    "RCOND",
+    "SQ_SAFE_HI",
+    "SQ_SAFE_LO",
+    "TINY",
+    "ReferenceBatch",
+    "ReferenceResult",
+    "ac_additive_reference",
+    "ac_additive_reference_batch",
+    "ac_additive_reference_loop",
+    "delivered_power",
+    "leg_power_phase",
+    "matrix_diagnostics",
+    "method_matrix",
+    "solve_reference",
+    "undelivered_power",
+    "vertical_power_phase",
+]
 
 #: Relative threshold on singular values: sigma <= RCOND * ||M||_F counts as zero.
 RCOND = 1e-10
@@ -78,248 +125,7 @@ SQ_SAFE_LO = 1e-150
 SQ_SAFE_HI = 1e150
 #: Number of entries of the kernel's output vector.
 OUT_SIZE = 8
-#: Methods using the grid voltage, the differential voltage, and the pseudoinverse.
-GRID_VOLTAGE_METHODS = (0, 1)
-PINV_METHODS = (1, 3)
-METHOD_NAMES = {
-    0: "Method 0: U_g, 3x3, no U_diff^0DC",
-    1: "Method 1: U_g, pinv 3x4, U_diff^0DC",
-    2: "Method 2: U_diff, 3x3, U_diff^0DC",
-    3: "Method 3: U_diff, pinv 3x4, U_diff^0DC",
-    4: "Method 4: U_diff + U_sum=-2 Z_arm I_sum, 3x3, U_diff^0DC",
-}
 
-_C120 = -0.5
-_S120 = math.sqrt(3.0) / 2.0
-_EA = (complex(1.0, 0.0), complex(_C120, -_S120), complex(_C120, _S120))  # e^{j alpha_k}
-
-
-# --------------------------------------------------------------------------------------------
-# The identity
-# --------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy", _nrt=False)
-def vertical_power_phase(U_diff, U_sum, I_sum, I_s, U0dc, I_sum_dc):
-    r"""Vertical power of one phase from its phasors (the identity, eq:Pu_l_abc).
-
-    Parameters
-    ----------
-    U_diff, U_sum, I_sum, I_s : complex
-        AC RMS phasors of the phase's differential voltage, additive voltage, additive current
-        and grid current.
-    U0dc : float
-        DC differential zero-sequence voltage :math:`U_{diff}^{0DC}`.
-    I_sum_dc : float
-        DC additive current of the phase :math:`I_{sum}^{kDC}`.
-
-    Returns
-    -------
-    float
-        :math:`-2\mathrm{Re}(U_{diff}\bar I_{sum}) + \frac12\mathrm{Re}(U_{sum}\bar I_s)
-        - 2 U_{diff}^{0DC} I_{sum}^{kDC}`, the period average of :math:`p_u - p_l`.
-    """
-    return (
-        -2.0 * (U_diff.real * I_sum.real + U_diff.imag * I_sum.imag)
-        + 0.5 * (U_sum.real * I_s.real + U_sum.imag * I_s.imag)
-        - 2.0 * U0dc * I_sum_dc
-    )
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def leg_power_phase(U_diff, U_sum, I_sum, I_s, U_sum_dc, I_sum_dc):
-    r"""Power into one leg (both arms) from its phasors, the companion of the identity.
-
-    With the definitions of ``docs/theory.md`` §1, :math:`u_u i_u + u_l i_l =
-    u_{sum} i_{sum} - u_{diff} i_s` exactly; its period average (AC times DC products vanish,
-    and :math:`i_s` carries no DC) is what this returns. :math:`U_{diff}^{0DC}` moves no leg
-    power (it multiplies :math:`i_s`).
-
-    Parameters
-    ----------
-    U_diff, U_sum, I_sum, I_s : complex
-        AC RMS phasors of the phase's differential voltage, additive voltage, additive current
-        and grid current.
-    U_sum_dc : float
-        DC additive voltage :math:`U_{sum}^{DC}` (about :math:`U_{dc}`).
-    I_sum_dc : float
-        DC additive current of the phase :math:`I_{sum}^{kDC}`.
-
-    Returns
-    -------
-    float
-        :math:`\mathrm{Re}(U_{sum}\bar I_{sum}) + U_{sum}^{DC} I_{sum}^{kDC}
-        - \mathrm{Re}(U_{diff}\bar I_s)`, the period average of :math:`p_u + p_l`.
-    """
-    return (
-        (U_sum.real * I_sum.real + U_sum.imag * I_sum.imag)
-        + U_sum_dc * I_sum_dc
-        - (U_diff.real * I_s.real + U_diff.imag * I_s.imag)
-    )
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n):
-    """The phasors (positive, negative sequence) of the voltage a method's model uses.
-
-    The grid's for Methods 0 and 1, the differential voltage for Methods 2-4.
-    """
-    if method == 0 or method == 1:
-        return Ug_p, Ug_n
-    return Ud_p, Ud_n
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P):
-    """AC part of the identity (no U_diff^0DC term) as seen by ``method``; writes P[0..2]."""
-    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
-    for k in range(3):
-        e = _EA[k]
-        ec = e.conjugate()
-        V = Vp * e + Vn * ec
-        Isk = Is_p * e + Is_n * ec
-        Isumk = Isum_p * e + Isum_n * ec
-        if method == 4:
-            Usumk = -2.0 * Z_arm * Isumk
-        else:
-            Usumk = 0.0j
-        P[k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _unit_current_powers(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P1, o1, Pj, oj):
-    """:func:`_method_ac_power` at I_sum+ = 1 and at I_sum+ = j, in one pass.
-
-    Written to ``P1[o1:o1+3]`` and ``Pj[oj:oj+3]``.
-
-    The power each phase moves per unit of positive-sequence additive current, in phase and in
-    quadrature: the limiter's levers and Method 5's effective voltages are read off it. The
-    phase voltage and grid current are formed once for both; every value is computed by the
-    same operations as two calls of :func:`_method_ac_power` (bit for bit, tested).
-    """
-    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
-    one = 1.0 + 0.0j
-    zero = 0.0j
-    for k in range(3):
-        e = _EA[k]
-        ec = e.conjugate()
-        V = Vp * e + Vn * ec
-        Isk = Is_p * e + Is_n * ec
-        for h in range(2):
-            Isumk = (one if h == 0 else 1.0j) * e + zero * ec
-            if method == 4:
-                Usumk = -2.0 * Z_arm * Isumk
-            else:
-                Usumk = 0.0j
-            if h == 0:
-                P1[o1 + k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
-            else:
-                Pj[oj + k] = vertical_power_phase(V, Usumk, Isumk, Isk, 0.0, 0.0)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, k):
-    """Row k of the matrix of :func:`_build_matrix` (the one formula; Vp, Vn the method's voltage).
-
-    Returns the four entries (unknowns I_sum^- = 1, j; I_sum^+ = 1, j) as scalars, so that the
-    3x3 kernel path keeps the matrix in registers.
-    """
-    e = _EA[k]
-    if method != 4:
-        c = e.real
-        sn = e.imag
-        V = Vp * e + Vn * e.conjugate()
-        vr = V.real
-        vi = V.imag
-        return (-2.0 * (vr * c + vi * (-sn)),  # I = conj(e)
-                -2.0 * (vr * sn + vi * c),  # I = j conj(e)
-                -2.0 * (vr * c + vi * sn),  # I = e
-                -2.0 * (vr * (-sn) + vi * c))  # I = j e
-    ec = e.conjugate()
-    V = Vp * e + Vn * ec
-    Isk = Is_p * e + Is_n * ec
-    i1 = 1.0j * ec
-    i3 = 1.0j * e
-    return (vertical_power_phase(V, -2.0 * Z_arm * ec, ec, Isk, 0.0, 0.0),
-            vertical_power_phase(V, -2.0 * Z_arm * i1, i1, Isk, 0.0, 0.0),
-            vertical_power_phase(V, -2.0 * Z_arm * e, e, Isk, 0.0, 0.0),
-            vertical_power_phase(V, -2.0 * Z_arm * i3, i3, Isk, 0.0, 0.0))
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm):
-    """The three rows (4-tuples, :func:`_matrix_row`) of the method's matrix."""
-    Vp, Vn = _method_voltage(method, Ug_p, Ug_n, Ud_p, Ud_n)
-    return (_matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 0),
-            _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 1),
-            _matrix_row(method, Vp, Vn, Is_p, Is_n, Z_arm, 2))
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, M, col):
-    """Fill the 3x4 matrix M from the identity on unit unknowns.
-
-    Entry (k, j) is :func:`vertical_power_phase` of phase k with the unknown j set to one and
-    the others to zero (I_sum^- = 1, j; I_sum^+ = 1, j), exactly as
-    :func:`_method_ac_power` evaluates it; the phase voltage and current of each phase are
-    formed once for the four columns. ``col`` is unused (kept for the callers' scratch).
-
-    Methods 0-3 have no additive voltage (U_sum = 0), so their entries reduce to
-    -2 Re(V conj(I)) with I one of e^{j alpha}, j e^{j alpha} and their conjugates; those are
-    written out (the components of the unit currents are exact, and the dropped terms are
-    exact zeros), which gives the values of the identity to the last bit, up to the sign of an
-    entry that is exactly zero (tested).
-    """
-    rows = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
-    for k in range(3):
-        M[k, 0], M[k, 1], M[k, 2], M[k, 3] = rows[k]
-
-
-def method_matrix(
-    method: int,
-    Ug_p: complex,
-    Ug_n: complex,
-    Ud_p: complex,
-    Ud_n: complex,
-    Is_p: complex = 0j,
-    Is_n: complex = 0j,
-    Z_arm: complex = 0j,
-) -> np.ndarray:
-    r"""Real matrix mapping a method's unknowns to the three vertical powers (eq:matrix).
-
-    Built numerically from the identity (:func:`vertical_power_phase`) evaluated on unit
-    unknowns; the AC part of :math:`(P^a, P^b, P^c)` equals ``M @ x``.
-
-    Parameters
-    ----------
-    method : int
-        0..4 (see the module docstring and ``docs/theory.md``).
-    Ug_p, Ug_n : complex
-        Positive/negative sequence grid voltage (used by Methods 0, 1).
-    Ud_p, Ud_n : complex
-        Positive/negative sequence differential voltage (used by Methods 2, 3, 4).
-    Is_p, Is_n : complex
-        Positive/negative sequence grid current (Method 4 only).
-    Z_arm : complex
-        Arm impedance :math:`R_a + j\omega L_a` (Method 4 only).
-
-    Returns
-    -------
-    ndarray
-        Shape (3, 3) for Methods 0, 2, 4 with unknowns
-        ``[I_sum^- cos phi^-, I_sum^- sin phi^-, I_sum^+ cos phi^+]``; shape (3, 4) for the
-        pseudoinverse Methods 1, 3 with ``I_sum^+ sin phi^+`` appended.
-    """
-    _check_method(method)
-    M = np.empty((3, 4))
-    _build_matrix(
-        int(method), complex(Ug_p), complex(Ug_n), complex(Ud_p), complex(Ud_n),
-        complex(Is_p), complex(Is_n), complex(Z_arm), M, np.empty(3),
-    )
-    return M if method in PINV_METHODS else M[:, :3].copy()
-
-
-def _check_method(method: int) -> None:
-    if int(method) != method or not 0 <= int(method) <= 4:
-        raise ValueError(f"method must be an integer 0..4, got {method!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -358,399 +164,21 @@ def _mag(z):
     return abs(z)
 
 
-# --------------------------------------------------------------------------------------------
-# Linear algebra kernels (3 x n, n = 3 or 4), allocation-light
-# --------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _gram3(M, n):
-    """Entries (g00, g11, g22, g01, g02, g12) of the Gram matrix M M^T of the 3 x n matrix M.
+def _sanitised_point(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, b):
+    """An operating point as the kernels use it (sanitised as the module docstring says).
 
-    The one implementation, used for sigma_min here and by the limiter's damped solve.
+    Writes the request :math:`b = P_{ref} + 2 U_{diff}^{0DC} I^{DC}` (:math:`U_{diff}^{0DC}`
+    taken as 0 by Method 0) to ``b[0:3]`` and returns the seven phasors, finite and clipped,
+    and max_k |b_k|. The one sanitising of the reference kernel and the limiter.
     """
-    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for j in range(n):
-        g = _gram_col(g, M[0, j], M[1, j], M[2, j])
-    return g
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _gram_col(g, a0, a1, a2):
-    """The Gram entries ``g`` = (g00, g11, g22, g01, g02, g12) plus column (a0, a1, a2)."""
-    return (g[0] + a0 * a0, g[1] + a1 * a1, g[2] + a2 * a2,
-            g[3] + a0 * a1, g[4] + a0 * a2, g[5] + a1 * a2)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _smallest_sv(M, n, r_prod):
-    """Smallest singular value of the 3 x n matrix M (first n columns).
-
-    ``r_prod`` = sigma_1 sigma_2 sigma_3 (|det M| or the LQ diagonal). The closed-form
-    (trigonometric) smallest eigenvalue of G = M M^T is accurate to a few eps * trace(G) in
-    absolute terms: kept, with one Newton polish, when it exceeds 1e-3 trace(G). Otherwise
-    (near singular) Newton's method on det(lambda I - G) from the lower bound d / c climbs
-    monotonically to it. Near a double smallest singular value both are limited to
-    |d sigma| ~ sqrt(eps) sigma_max^2 / sigma_min (the root of a nearly flat polynomial).
-    """
-    g00, g11, g22, g01, g02, g12 = _gram3(M, n)
-    return _smallest_eig_gram(g00, g11, g22, g01, g02, g12, r_prod * r_prod)
-
-
-#: Coefficients (u^0 first) of the degree-11 polynomial in u = 2s - 1 of
-#: :func:`_cubic_root_h`: the least-squares fit of h(s) on 400 Chebyshev nodes of [0, 1]
-#: (``scripts/fit_cubic_root_start.py``; largest error 9.0e-12).
-_H_POLY = (0.5320888862305333, -0.037270753577499996, 0.006252377249210879,
-           -0.0013196714983987744, 0.00031141559585049037, -7.856756739233809e-05,
-           2.0756553205198243e-05, -5.659652546150623e-06, 1.529012536314817e-06,
-           -4.311450065203173e-07, 1.6994568587381737e-07, -5.115277416142771e-08)
-_THIRD = 1.0 / 3.0
-_SIXTH = 1.0 / 6.0
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _cubic_root_h(s):
-    """H in [1/2, 1/sqrt3] with h^2 (3 + 2 s h) = 1, for s in [0, 1], to 1e-11 (docs/theory.md 4).
-
-    x = -1/2 - s h is the smallest root of 4x^3 - 3x = r for s = sqrt((1 - r)/2), i.e.
-    cos(acos(r)/3 + 2 pi/3), which the closed form of the cubic's smallest root needs. h is
-    smooth on [0, 1] (its nearest singularity is at s = -1): a polynomial gives it to 9e-12,
-    evaluated by Estrin's scheme (a dependency chain of four multiply-adds instead of the
-    eleven of Horner's rule, and no library call: acos and cos in series were a third of the
-    reference kernel's time on a Zen 1 host). The Newton polish of :func:`_smallest_eig_gram`
-    takes the eigenvalue on to rounding level.
-    """
-    c = _H_POLY
-    u = 2.0 * s - 1.0
-    u2 = u * u
-    u4 = u2 * u2
-    u8 = u4 * u4
-    q0 = (c[0] + c[1] * u) + u2 * (c[2] + c[3] * u)
-    q1 = (c[4] + c[5] * u) + u2 * (c[6] + c[7] * u)
-    q2 = (c[8] + c[9] * u) + u2 * (c[10] + c[11] * u)
-    return q0 + u4 * q1 + u8 * q2
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _smallest_eig_gram(g00, g11, g22, g01, g02, g12, d):
-    """Square root of the smallest eigenvalue of a symmetric positive semi-definite 3x3 G.
-
-    G has the entries g.., and det(G) = ``d`` is given accurately; see :func:`_smallest_sv`.
-    """
-    t = g00 + g11 + g22
-    c = (g00 * g11 - g01 * g01) + (g00 * g22 - g02 * g02) + (g11 * g22 - g12 * g12)
-    if d <= 0.0 or c <= 0.0:
-        return 0.0
-    # closed form (trigonometric) for the eigenvalues of the symmetric 3x3 M M^T: accurate to
-    # a few eps * trace in absolute terms, hence relatively when lambda_min is not small
-    q = t * _THIRD
-    p1 = g01 * g01 + g02 * g02 + g12 * g12
-    h0 = g00 - q
-    h1 = g11 - q
-    h2 = g22 - q
-    p2 = h0 * h0 + h1 * h1 + h2 * h2 + 2.0 * p1
-    if p2 <= 0.0:
-        return math.sqrt(q)
-    pp = math.sqrt(p2 * _SIXTH)
-    detB = (h0 * (h1 * h2 - g12 * g12) - g01 * (g01 * h2 - g12 * g02)
-            + g02 * (g01 * g12 - h1 * g02))
-    r = 0.5 * detB / (pp * pp * pp)
-    if r < -1.0:
-        r = -1.0
-    elif r > 1.0:
-        r = 1.0
-    # lambda = q + 2 pp x with x = cos(acos(r)/3 + 2 pi/3), the smallest root of
-    # 4x^3 - 3x = r, written x = -1/2 - s h(s) with s = sqrt((1 - r)/2) (no trigonometry)
-    s = math.sqrt(0.5 * (1.0 - r))
-    lt = (q - pp) - 2.0 * pp * (s * _cubic_root_h(s))
-    if lt > 1e-3 * t:
-        f = ((lt - t) * lt + c) * lt - d
-        fp = (3.0 * lt - 2.0 * t) * lt + c
-        if fp > 0.0:
-            step = -f / fp
-            if abs(step) <= 1e-6 * lt:
-                lt += step
-        return math.sqrt(lt)
-    # d / c <= lambda_min (c >= lambda_2 lambda_3), and Newton's method from below the smallest
-    # root of this cubic (concave and increasing there) climbs to it without overshoot: a start
-    # close to the root when lambda_min << lambda_2, at worst lambda_min / 3
-    lam = d / c
-    for _ in range(200):
-        f = ((lam - t) * lam + c) * lam - d
-        fp = (3.0 * lam - 2.0 * t) * lam + c
-        if fp <= 0.0:
-            break
-        step = -f / fp
-        if step <= 0.0:
-            break
-        lam += step
-        if step <= 1e-13 * lam:
-            break
-    return math.sqrt(lam)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _adjugate3(M, C):
-    """Cofactors C (3x3, in the first 3 columns of a 4x4 scratch) of M[:, :3]; returns det."""
-    (C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2], C[2, 0], C[2, 1], C[2, 2],
-     det) = _cofactors3(M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2],
-                        M[2, 0], M[2, 1], M[2, 2])
-    return det
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _cofactors3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
-    """Cofactors c00 ... c22 (row by row) of the 3x3 matrix (m_ij), then its determinant."""
-    c00 = m11 * m22 - m12 * m21
-    c01 = m12 * m20 - m10 * m22
-    c02 = m10 * m21 - m11 * m20
-    c10 = m02 * m21 - m01 * m22
-    c11 = m00 * m22 - m02 * m20
-    c12 = m01 * m20 - m00 * m21
-    c20 = m01 * m12 - m02 * m11
-    c21 = m02 * m10 - m00 * m12
-    c22 = m00 * m11 - m01 * m10
-    return c00, c01, c02, c10, c11, c12, c20, c21, c22, m00 * c00 + m01 * c01 + m02 * c02
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det, b0, b1, b2):
-    """(y0, y1, y2) = C^T b / det from the cofactors of :func:`_cofactors3`."""
-    return ((c00 * b0 + c10 * b1 + c20 * b2) * inv_det,
-            (c01 * b0 + c11 * b1 + c21 * b2) * inv_det,
-            (c02 * b0 + c12 * b1 + c22 * b2) * inv_det)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
-                            m00, m01, m02, m10, m11, m12, m20, m21, m22, b0, b1, b2):
-    """Solution of M y = b from the cofactors and one step of iterative refinement.
-
-    The refinement (the residual solved with the same cofactors) recovers the accuracy that
-    the closed-form 3x3 inverse loses on ill-conditioned (but not rank-deficient) matrices.
-    The one 3x3 solve: :func:`_solve_refined` and the register path of
-    :func:`_reference_core` both call it.
-    """
-    y0, y1, y2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
-                                 b0, b1, b2)
-    r0 = ((b0 - m00 * y0) - m01 * y1) - m02 * y2
-    r1 = ((b1 - m10 * y0) - m11 * y1) - m12 * y2
-    r2 = ((b2 - m20 * y0) - m21 * y1) - m22 * y2
-    d0, d1, d2 = _cofactor_solve(c00, c01, c02, c10, c11, c12, c20, c21, c22, inv_det,
-                                 r0, r1, r2)
-    return y0 + d0, y1 + d1, y2 + d2
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_rows(r0, r1, r2):
-    """M (3x4, rows r0 r1 r2) = L Q: rows of Q orthonormal, L lower triangular.
-
-    Gram-Schmidt applied twice (as orthogonal as Householder's). Returns the rows q0, q1, q2 of
-    Q and ``l`` = (l00, l10, l11, l20, l21, l22, i0, i1, i2), where i_k = 1 / l_kk (0 where
-    l_kk = 0) for the substitutions of :func:`_lq_solve` (multiplications: its two solves are
-    a chain of six dependent steps, and a division is 4x a multiply's latency). l00 l11 l22 =
-    sigma_1 sigma_2 sigma_3 of M; zero when a row is dependent. The one LQ factorisation, in
-    scalars (tuples) so that the kernel's 3x4 path keeps it in registers;
-    :func:`_lq_factor` stores it for the array callers.
-    """
-    a0, a1, a2, a3 = r0
-    l00 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
-    i0 = 1.0 / l00 if l00 > 0.0 else 0.0
-    q00, q01, q02, q03 = a0 * i0, a1 * i0, a2 * i0, a3 * i0
-    b0, b1, b2, b3 = r1
-    l10 = 0.0
-    for _ in range(2):
-        c = b0 * q00 + b1 * q01 + b2 * q02 + b3 * q03
-        l10 += c
-        b0 -= c * q00
-        b1 -= c * q01
-        b2 -= c * q02
-        b3 -= c * q03
-    l11 = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
-    i1 = 1.0 / l11 if l11 > 0.0 else 0.0
-    q10, q11, q12, q13 = b0 * i1, b1 * i1, b2 * i1, b3 * i1
-    d0, d1, d2, d3 = r2
-    l20 = 0.0
-    l21 = 0.0
-    for _ in range(2):
-        c = d0 * q00 + d1 * q01 + d2 * q02 + d3 * q03
-        l20 += c
-        d0 -= c * q00
-        d1 -= c * q01
-        d2 -= c * q02
-        d3 -= c * q03
-        c = d0 * q10 + d1 * q11 + d2 * q12 + d3 * q13
-        l21 += c
-        d0 -= c * q10
-        d1 -= c * q11
-        d2 -= c * q12
-        d3 -= c * q13
-    l22 = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3)
-    i2 = 1.0 / l22 if l22 > 0.0 else 0.0
-    return ((q00, q01, q02, q03), (q10, q11, q12, q13), (d0 * i2, d1 * i2, d2 * i2, d3 * i2),
-            (l00, l10, l11, l20, l21, l22, i0, i1, i2))
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_factor(M, Q, L):
-    """:func:`_lq_rows` of the 3x4 M, stored for the array callers (the limiter).
-
-    Q in rows 0-2, L lower triangular with L[k, 3] = 1 / L[k, k]. Returns l00 l11 l22
-    (= sigma_1 sigma_2 sigma_3 of M).
-    """
-    q0, q1, q2, lq = _lq_rows((M[0, 0], M[0, 1], M[0, 2], M[0, 3]),
-                              (M[1, 0], M[1, 1], M[1, 2], M[1, 3]),
-                              (M[2, 0], M[2, 1], M[2, 2], M[2, 3]))
-    for j in range(4):
-        Q[0, j] = q0[j]
-        Q[1, j] = q1[j]
-        Q[2, j] = q2[j]
-    L[0, 0] = lq[0]
-    L[1, 0] = lq[1]
-    L[1, 1] = lq[2]
-    L[2, 0] = lq[3]
-    L[2, 1] = lq[4]
-    L[2, 2] = lq[5]
-    L[0, 3] = lq[6]
-    L[1, 3] = lq[7]
-    L[2, 3] = lq[8]
-    return lq[0] * lq[2] * lq[5]
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_solve(q0, q1, q2, lq, b0, b1, b2):
-    """Minimum-norm (y0, y1, y2, y3) of M y = b from :func:`_lq_rows`: L z = b, y = Q^T z."""
-    z0 = b0 * lq[6]
-    z1 = (b1 - lq[1] * z0) * lq[7]
-    z2 = (b2 - lq[3] * z0 - lq[4] * z1) * lq[8]
-    return (q0[0] * z0 + q1[0] * z1 + q2[0] * z2, q0[1] * z0 + q1[1] * z1 + q2[1] * z2,
-            q0[2] * z0 + q1[2] * z1 + q2[2] * z2, q0[3] * z0 + q1[3] * z1 + q2[3] * z2)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, b0, b1, b2):
-    """Minimum-norm solution of M y = b (rows r0 r1 r2) from :func:`_lq_rows`, refined once.
-
-    The residual solved with the same factors, as :func:`_cofactor_solve_refined` does for
-    the 3x3 case. The one 3x4 solve: :func:`_solve_refined` and the register path of
-    :func:`_reference_core4` both call it.
-    """
-    y0, y1, y2, y3 = _lq_solve(q0, q1, q2, lq, b0, b1, b2)
-    e0 = (((b0 - r0[0] * y0) - r0[1] * y1) - r0[2] * y2) - r0[3] * y3
-    e1 = (((b1 - r1[0] * y0) - r1[1] * y1) - r1[2] * y2) - r1[3] * y3
-    e2 = (((b2 - r2[0] * y0) - r2[1] * y1) - r2[2] * y2) - r2[3] * y3
-    d0, d1, d2, d3 = _lq_solve(q0, q1, q2, lq, e0, e1, e2)
-    return y0 + d0, y1 + d1, y2 + d2, y3 + d3
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _factor(M, n, A, v, betas):
-    """Factor the normalised 3 x n matrix for :func:`_solve_refined`.
-
-    Square (n = 3, Methods 0, 2, 4): cofactors in A (Cramer's rule); rectangular (n = 4,
-    Methods 1, 3): M = L Q with orthonormal rows Q in A and L in v (Gram-Schmidt applied
-    twice, as orthogonal as Householder's). Returns det(M) (n = 3) or l00 l11 l22 (n = 4),
-    whose magnitude is sigma_1 sigma_2 sigma_3 in both cases. ``betas`` is unused (kept so
-    that the callers' scratch layout does not change).
-
-    The array forms (this, :func:`_solve_refined`, :func:`_smallest_sv`) are off the hot
-    path: the kernel and the limiter hold the same values in scalars. They stay as the
-    composition that ``test_register_paths_are_the_array_kernels_bit_for_bit`` checks the
-    register paths against, and for analysis; they call the same scalar helpers.
-    """
-    if n == 3:
-        return _adjugate3(M, A)
-    return _lq_factor(M, A, v)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _solve_refined(M, n, A, v, betas, r_prod, b, y, res, dy):
-    """Exact (n = 3) or minimum-norm (n = 4) solution of M y = b from :func:`_factor`.
-
-    One step of iterative refinement with the same factors recovers the accuracy that the
-    closed-form 3x3 inverse loses on ill-conditioned (but not rank-deficient) matrices.
-    """
-    if n == 3:
-        y[0], y[1], y[2] = _cofactor_solve_refined(
-            A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2],
-            1.0 / r_prod, M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2],
-            M[2, 0], M[2, 1], M[2, 2], b[0], b[1], b[2])
-        return
-    y[0], y[1], y[2], y[3] = _lq_solve_refined(
-        (A[0, 0], A[0, 1], A[0, 2], A[0, 3]), (A[1, 0], A[1, 1], A[1, 2], A[1, 3]),
-        (A[2, 0], A[2, 1], A[2, 2], A[2, 3]),
-        (v[0, 0], v[1, 0], v[1, 1], v[2, 0], v[2, 1], v[2, 2], v[0, 3], v[1, 3], v[2, 3]),
-        (M[0, 0], M[0, 1], M[0, 2], M[0, 3]), (M[1, 0], M[1, 1], M[1, 2], M[1, 3]),
-        (M[2, 0], M[2, 1], M[2, 2], M[2, 3]), b[0], b[1], b[2])
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _svd_solve(M, n, b, y, rcond, W, V):
-    """Truncated-SVD minimum-norm least-squares solution (``rcond`` relative to sigma_1).
-
-    One-sided Jacobi (Hestenes) on the n x 3 matrix M^T: plane rotations V make the columns of
-    W = M^T V orthogonal, so that M = V diag(sigma) U^T with sigma_r = ||W_r|| and
-    U_r = W_r / sigma_r; then y = sum over sigma_r > rcond sigma_1 of W_r (V_r . b) / sigma_r^2.
-    Allocation-free (W: >= 4x3 scratch, V: >= 3x3 scratch), so the reference kernels compile
-    without numba's reference counting; accurate to the rounding of M (no squared
-    conditioning, unlike an eigen-decomposition of M M^T). Checked against numpy's LAPACK SVD
-    in tests/test_refcalc_vertical.py.
-    """
-    for i in range(n):
-        for j in range(3):
-            W[i, j] = M[j, i]
-    for i in range(3):
-        for j in range(3):
-            V[i, j] = 1.0 if i == j else 0.0
-    for _sweep in range(60):
-        rotated = False
-        for p in range(2):
-            for q in range(p + 1, 3):
-                alpha = 0.0
-                beta = 0.0
-                gamma = 0.0
-                for i in range(n):
-                    alpha += W[i, p] * W[i, p]
-                    beta += W[i, q] * W[i, q]
-                    gamma += W[i, p] * W[i, q]
-                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
-                    continue
-                rotated = True
-                zeta = (beta - alpha) / (2.0 * gamma)
-                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                c = 1.0 / math.sqrt(1.0 + t * t)
-                sn = c * t
-                for i in range(n):
-                    wp = W[i, p]
-                    wq = W[i, q]
-                    W[i, p] = c * wp - sn * wq
-                    W[i, q] = sn * wp + c * wq
-                for i in range(3):
-                    vp = V[i, p]
-                    vq = V[i, q]
-                    V[i, p] = c * vp - sn * vq
-                    V[i, q] = sn * vp + c * vq
-        if not rotated:
-            break
-    for i in range(n):
-        y[i] = 0.0
-    s2max = 0.0
-    for r in range(3):
-        s2 = 0.0
-        for i in range(n):
-            s2 += W[i, r] * W[i, r]
-        if s2 > s2max:
-            s2max = s2
-    if not s2max > 0.0:
-        return
-    smax = math.sqrt(s2max)
-    for r in range(3):
-        s2 = 0.0
-        for i in range(n):
-            s2 += W[i, r] * W[i, r]
-        if math.sqrt(s2) <= rcond * smax:
-            continue
-        c = (V[0, r] * b[0] + V[1, r] * b[1] + V[2, r] * b[2]) / s2
-        for i in range(n):
-            y[i] += c * W[i, r]
+    u0 = 0.0 if method == 0 else _sf(U0dc)
+    bmax = 0.0
+    for k in range(3):
+        b[k] = _sf(P_ref[k]) + 2.0 * u0 * _sf(I_dc[k])
+        if abs(b[k]) > bmax:
+            bmax = abs(b[k])
+    return _sc(Ug_p), _sc(Ug_n), _sc(Ud_p), _sc(Ud_n), _sc(Is_p), _sc(Is_n), _sc(Z_arm), bmax
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -791,6 +219,166 @@ def _peak_phase_current(x0, x1, x2, x3):
         e = _EA[k]
         pk = max(pk, _mag(Ip * e + In * e.conjugate()))
     return pk
+
+
+# --------------------------------------------------------------------------------------------
+
+
+# --------------------------------------------------------------------------------------------
+# The solve of Methods 0-4
+# --------------------------------------------------------------------------------------------
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _absmax(s, a):
+    """max(s, |a|) as the kernel's scans compare (a NaN entry is skipped)."""
+    a = abs(a)
+    return a if a > s else s
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _matrix_scale(n, r0, r1, r2, reciprocal):
+    """Largest magnitude s of a method's matrix, and whether the matrix has authority.
+
+    Over the first n columns of the rows r0, r1, r2 (:func:`_matrix_rows`). A matrix without
+    authority (s zero or not finite, or with ``reciprocal`` at or below :data:`TINY`, see
+    :func:`_method_solve`) is not solved: the kernels return no current and flag it singular.
+    Returns ``(s, has_authority)``.
+    """
+    s = 0.0
+    for j in range(n):
+        s = _absmax(s, r0[j])
+    for j in range(n):
+        s = _absmax(s, r1[j])
+    for j in range(n):
+        s = _absmax(s, r2[j])
+    # no authority: a zero matrix, or one so small (below TINY, as in Method 5) that the
+    # reciprocal of its scale would overflow (1 / 2.2e-311 = inf, found by the property test)
+    tiny = TINY if reciprocal else 0.0
+    return s, (s > tiny and s < np.inf)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _method_solve(n, r0, r1, r2, s, c0, c1, c2, cmax, reciprocal, damped, lam, rcond,
+                  M, A, v, bn, y):
+    """Solve a method's system M x = c: normalised, with its smallest singular value.
+
+    The one solve of Methods 0-4, used by the reference kernel (:func:`_reference_core`) and
+    by the limiter (:func:`mmcsim.refcalc.limiter.limited_reference_core`), for a matrix with
+    authority (:func:`_matrix_scale`). The matrix and the request are normalised by their
+    largest entries (s, ``cmax``); sigma_min follows from the Gram matrix and
+    sigma_1 sigma_2 sigma_3 (|det| or the LQ diagonal); the solution is the cofactor (n = 3)
+    or LQ (n = 4) one refined once, the truncated SVD's when the matrix counts as singular
+    (sigma_min <= rcond ||M||_F), or the damped one. Everything is held in scalars (the
+    compiler keeps them in registers; through the scratch arrays, which it must assume may
+    alias, the same arithmetic was 1.5x slower); the truncated SVD runs on the arrays. The
+    helpers are the array kernels' (:mod:`mmcsim.refcalc.linalg3`) in the same order, so bit
+    for bit those.
+
+    Parameters
+    ----------
+    n : int
+        3 (Methods 0, 2, 4: the first three columns, Im I_sum+ = 0) or 4 (Methods 1, 3).
+    r0, r1, r2 : tuple of float
+        The rows of the method's matrix, four entries each (:func:`_matrix_rows`).
+    s : float
+        Their largest magnitude (:func:`_matrix_scale`), positive and finite.
+    c0, c1, c2 : float
+        The request (vertical powers to deliver, finite).
+    cmax : float
+        Its largest magnitude, max_k |c_k|.
+    reciprocal : bool
+        Normalise by the reciprocals of the two scales (one division each, the reference
+        kernel's form; a scale at or below :data:`TINY` then counts as zero, since its
+        reciprocal could overflow) or by dividing by them (the limiter's form; any positive
+        scale counts). The two forms differ in the last bit of most entries.
+    damped : bool
+        Return the damped (Tikhonov) solution M^T (M M^T + lambda^2 I)^{-1} c instead of the
+        exact one (the limiter's ``RULE_DAMP``).
+    lam : float
+        Damping lambda in the units of M (W/A); read only if ``damped``.
+    rcond : float
+        Rank tolerance (:data:`RCOND` in the public kernels).
+    M, A, v : ndarray
+        Scratch of shapes (3, 4), (4, 4), (3, 4) for the truncated SVD.
+    bn, y : ndarray
+        Scratch vectors of at least 4 floats for the truncated SVD.
+
+    Returns
+    -------
+    tuple
+        ``(inv_s, r0, r1, r2, bn0, bn1, bn2, y0, y1, y2, y3, smin, singular)``: 1/s, the
+        normalised rows, the normalised request (0 for no request), the normalised solution
+        (y3 = 0 for n = 3; the physical one is y cmax / s), sigma_min of the normalised
+        matrix and whether it counts as singular.
+    """
+    inv_s = 1.0 / s
+    if reciprocal:
+        r0 = (r0[0] * inv_s, r0[1] * inv_s, r0[2] * inv_s, r0[3] * inv_s)
+        r1 = (r1[0] * inv_s, r1[1] * inv_s, r1[2] * inv_s, r1[3] * inv_s)
+        r2 = (r2[0] * inv_s, r2[1] * inv_s, r2[2] * inv_s, r2[3] * inv_s)
+    else:
+        r0 = (r0[0] / s, r0[1] / s, r0[2] / s, r0[3] / s)
+        r1 = (r1[0] / s, r1[1] / s, r1[2] / s, r1[3] / s)
+        r2 = (r2[0] / s, r2[1] / s, r2[2] / s, r2[3] / s)
+    fro = 0.0
+    for j in range(n):
+        fro += r0[j] * r0[j]
+    for j in range(n):
+        fro += r1[j] * r1[j]
+    for j in range(n):
+        fro += r2[j] * r2[j]
+    fro = math.sqrt(fro)
+    if reciprocal:
+        # a request below TINY is none (its reciprocal would overflow)
+        inv_c = 1.0 / cmax if cmax > TINY else 0.0
+        bn0 = c0 * inv_c
+        bn1 = c1 * inv_c
+        bn2 = c2 * inv_c
+    else:
+        bn0 = c0 / cmax if cmax > 0.0 else 0.0
+        bn1 = c1 / cmax if cmax > 0.0 else 0.0
+        bn2 = c2 / cmax if cmax > 0.0 else 0.0
+    if n == 3:
+        c00, c01, c02, c10, c11, c12, c20, c21, c22, r_prod = _cofactors3(
+            r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
+        q0, q1, q2, lq = r0, r1, r2, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    else:
+        q0, q1, q2, lq = _lq_rows(r0, r1, r2)
+        r_prod = lq[0] * lq[2] * lq[5]
+        c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for j in range(n):
+        g = _gram_col(g, r0[j], r1[j], r2[j])
+    a_prod = abs(r_prod)
+    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], a_prod * a_prod)
+    singular = r_prod == 0.0 or smin <= rcond * fro
+    y0 = y1 = y2 = y3 = 0.0
+    if damped:
+        lam_n = lam / s  # lambda in the normalised units: M/s (c/cmax cancels)
+        ok, d0, d1, d2 = _damped_coefficients(g[0], g[1], g[2], g[3], g[4], g[5],
+                                              lam_n * lam_n, bn0, bn1, bn2)
+        if ok:
+            y0 = r0[0] * d0 + r1[0] * d1 + r2[0] * d2
+            y1 = r0[1] * d0 + r1[1] * d1 + r2[1] * d2
+            y2 = r0[2] * d0 + r1[2] * d1 + r2[2] * d2
+            if n == 4:
+                y3 = r0[3] * d0 + r1[3] * d1 + r2[3] * d2
+    elif singular:
+        for j in range(n):
+            M[0, j] = r0[j]
+            M[1, j] = r1[j]
+            M[2, j] = r2[j]
+        bn[0], bn[1], bn[2] = bn0, bn1, bn2
+        _svd_solve(M, n, bn, y, rcond, A, v)
+        y0, y1, y2 = y[0], y[1], y[2]
+        if n == 4:
+            y3 = y[3]
+    elif n == 3:
+        y0, y1, y2 = _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22,
+                                             1.0 / r_prod, r0[0], r0[1], r0[2], r1[0], r1[1],
+                                             r1[2], r2[0], r2[1], r2[2], bn0, bn1, bn2)
+    else:
+        y0, y1, y2, y3 = _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, bn0, bn1, bn2)
+    return inv_s, r0, r1, r2, bn0, bn1, bn2, y0, y1, y2, y3, smin, singular
 
 
 # --------------------------------------------------------------------------------------------
@@ -840,6 +428,7 @@ def ac_additive_reference(
     )
 
 
+
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _reference_core(
     method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, I_max, out,
@@ -848,159 +437,49 @@ def _reference_core(
     """Body of :func:`ac_additive_reference` with caller-provided scratch arrays.
 
     M (3x4), A (4x4), v (3x4) and b, bn, y, res, dy, col, betas (each >= 4 floats); passing
-    them avoids allocations and reference counting of views in the vectorised loop. ``rcond``
-    is the rank tolerance (:data:`RCOND` in the public kernels): a matrix with
-    sigma_min <= rcond ||M||_F is solved by the truncated SVD with that relative tolerance.
+    them avoids allocations and reference counting of views in the vectorised loop (res, dy,
+    col and betas are not used). ``rcond`` is the rank tolerance (:data:`RCOND` in the public
+    kernels): a matrix with sigma_min <= rcond ||M||_F is solved by the truncated SVD with
+    that relative tolerance.
     """
     for i in range(OUT_SIZE):
         out[i] = 0.0
-    Ug_p = _sc(Ug_p)
-    Ug_n = _sc(Ug_n)
-    Ud_p = _sc(Ud_p)
-    Ud_n = _sc(Ud_n)
-    Is_p = _sc(Is_p)
-    Is_n = _sc(Is_n)
-    Z_arm = _sc(Z_arm)
-    u0 = 0.0 if method == 0 else _sf(U0dc)
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, bmax = _sanitised_point(
+        method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, P_ref, I_dc, U0dc, b)
     imax = I_max
     if imax != imax or imax < 0.0:
         imax = 0.0
     elif imax > CLIP:
         imax = CLIP
-    bmax = 0.0
-    for k in range(3):
-        b[k] = _sf(P_ref[k]) + 2.0 * u0 * _sf(I_dc[k])
-        if abs(b[k]) > bmax:
-            bmax = abs(b[k])
     if method < 0 or method > 4:
         out[6] = _norm3(b, bmax)
         out[7] = 1.0
         return
+    # the two sizes as two copies of the path, each compiled for its n (no loop over a
+    # variable size)
     if method == 1 or method == 3:
-        _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
-                         M, A, v, b, bn, y, res, dy, col, betas, rcond)
-        return
-    # Methods 0, 2, 4 (3x3): the matrix, its cofactors and the solution in scalars (the
-    # compiler keeps them in registers; through the scratch arrays, which it must assume may
-    # alias, the same arithmetic was 1.5x slower). The same scalar helpers as the array
-    # kernels that the limiter uses (_matrix_row, _cofactors3, _gram_col,
-    # _cofactor_solve_refined), in the same order, so bit for bit those.
-    r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
-    m00, m01, m02 = r0[0], r0[1], r0[2]
-    m10, m11, m12 = r1[0], r1[1], r1[2]
-    m20, m21, m22 = r2[0], r2[1], r2[2]
-    s = _absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(_absmax(
-        0.0, m00), m01), m02), m10), m11), m12), m20), m21), m22)
-    if not s > TINY or not s < np.inf:  # no authority (see _reference_core4)
-        out[6] = _norm3(b, bmax)
-        out[7] = 1.0
-        return
-    inv_s = 1.0 / s
-    m00 *= inv_s
-    m01 *= inv_s
-    m02 *= inv_s
-    m10 *= inv_s
-    m11 *= inv_s
-    m12 *= inv_s
-    m20 *= inv_s
-    m21 *= inv_s
-    m22 *= inv_s
-    fro = math.sqrt(((((((((0.0 + m00 * m00) + m01 * m01) + m02 * m02) + m10 * m10)
-                        + m11 * m11) + m12 * m12) + m20 * m20) + m21 * m21) + m22 * m22)
-    inv_b = 1.0 / bmax if bmax > TINY else 0.0
-    bn0 = b[0] * inv_b
-    bn1 = b[1] * inv_b
-    bn2 = b[2] * inv_b
-    c00, c01, c02, c10, c11, c12, c20, c21, c22, det = _cofactors3(
-        m00, m01, m02, m10, m11, m12, m20, m21, m22)
-    g = _gram_col(_gram_col(_gram_col((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), m00, m10, m20),
-                            m01, m11, m21), m02, m12, m22)
-    r_prod = abs(det)
-    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], r_prod * r_prod)
-    singular = det == 0.0 or smin <= rcond * fro
-    if singular:
-        M[0, 0], M[0, 1], M[0, 2] = m00, m01, m02
-        M[1, 0], M[1, 1], M[1, 2] = m10, m11, m12
-        M[2, 0], M[2, 1], M[2, 2] = m20, m21, m22
-        bn[0], bn[1], bn[2] = bn0, bn1, bn2
-        _svd_solve(M, 3, bn, y, rcond, A, v)
-        y0, y1, y2 = y[0], y[1], y[2]
+        _reference_path(4, method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
+                        M, A, v, b, bn, y, rcond)
     else:
-        y0, y1, y2 = _cofactor_solve_refined(c00, c01, c02, c10, c11, c12, c20, c21, c22,
-                                             1.0 / det, m00, m01, m02, m10, m11, m12,
-                                             m20, m21, m22, bn0, bn1, bn2)
-    _reference_finish(out, y0, y1, y2, 0.0, m00, m01, m02, 0.0, m10, m11, m12, 0.0,
-                      m20, m21, m22, 0.0, 3, bn0, bn1, bn2, bmax, s, inv_s, imax, smin,
-                      singular)
+        _reference_path(3, method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
+                        M, A, v, b, bn, y, rcond)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _absmax(s, a):
-    """max(s, |a|) as the kernel's scans compare (a NaN entry is skipped)."""
-    a = abs(a)
-    return a if a > s else s
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _reference_core4(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
-                     M, A, v, b, bn, y, res, dy, col, betas, rcond):
-    """The 3x4 (minimum-norm, Methods 1 and 3) path of :func:`_reference_core`, in scalars.
-
-    As the 3x3 path: the matrix rows, the LQ factors and the solution held in tuples of
-    scalars (registers), from the same helpers as the array kernels (:func:`_matrix_row`,
-    :func:`_lq_rows`, :func:`_gram_col`, :func:`_lq_solve_refined`) in the same order, so bit
-    for bit those; the singular case (truncated SVD) runs on the arrays.
-    """
+def _reference_path(n, method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, imax, bmax, out,
+                    M, A, v, b, bn, y, rcond):
+    """:func:`_reference_core` after the sanitising: the solve and the outputs (3 x n)."""
     r0, r1, r2 = _matrix_rows(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm)
-    s = 0.0
-    for j in range(4):
-        s = _absmax(s, r0[j])
-    for j in range(4):
-        s = _absmax(s, r1[j])
-    for j in range(4):
-        s = _absmax(s, r2[j])
-    # no authority: a zero matrix, or one so small (below TINY, as in Method 5) that the
-    # reciprocal of its scale would overflow (1 / 2.2e-311 = inf, found by the property test)
-    if not s > TINY or not s < np.inf:
+    s, ok = _matrix_scale(n, r0, r1, r2, True)
+    if not ok:  # no authority
         out[6] = _norm3(b, bmax)
         out[7] = 1.0
         return
-    inv_s = 1.0 / s
-    r0 = (r0[0] * inv_s, r0[1] * inv_s, r0[2] * inv_s, r0[3] * inv_s)
-    r1 = (r1[0] * inv_s, r1[1] * inv_s, r1[2] * inv_s, r1[3] * inv_s)
-    r2 = (r2[0] * inv_s, r2[1] * inv_s, r2[2] * inv_s, r2[3] * inv_s)
-    fro = 0.0
-    for j in range(4):
-        fro += r0[j] * r0[j]
-    for j in range(4):
-        fro += r1[j] * r1[j]
-    for j in range(4):
-        fro += r2[j] * r2[j]
-    fro = math.sqrt(fro)
-    # a request below TINY is none (its reciprocal would overflow)
-    inv_b = 1.0 / bmax if bmax > TINY else 0.0
-    bn0 = b[0] * inv_b
-    bn1 = b[1] * inv_b
-    bn2 = b[2] * inv_b
-    q0, q1, q2, lq = _lq_rows(r0, r1, r2)
-    r_prod = abs(lq[0] * lq[2] * lq[5])
-    g = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for j in range(4):
-        g = _gram_col(g, r0[j], r1[j], r2[j])
-    smin = _smallest_eig_gram(g[0], g[1], g[2], g[3], g[4], g[5], r_prod * r_prod)
-    singular = r_prod == 0.0 or smin <= rcond * fro
-    if singular:
-        for j in range(4):
-            M[0, j] = r0[j]
-            M[1, j] = r1[j]
-            M[2, j] = r2[j]
-        bn[0], bn[1], bn[2] = bn0, bn1, bn2
-        _svd_solve(M, 4, bn, y, rcond, A, v)
-        y0, y1, y2, y3 = y[0], y[1], y[2], y[3]
-    else:
-        y0, y1, y2, y3 = _lq_solve_refined(q0, q1, q2, lq, r0, r1, r2, bn0, bn1, bn2)
+    (inv_s, r0, r1, r2, bn0, bn1, bn2, y0, y1, y2, y3, smin,
+     singular) = _method_solve(n, r0, r1, r2, s, b[0], b[1], b[2], bmax, True, False, 0.0,
+                               rcond, M, A, v, bn, y)
     _reference_finish(out, y0, y1, y2, y3, r0[0], r0[1], r0[2], r0[3], r1[0], r1[1], r1[2],
-                      r1[3], r2[0], r2[1], r2[2], r2[3], 4, bn0, bn1, bn2, bmax, s, inv_s,
+                      r1[3], r2[0], r2[1], r2[2], r2[3], n, bn0, bn1, bn2, bmax, s, inv_s,
                       imax, smin, singular)
 
 
@@ -1057,82 +536,6 @@ def _reference_finish(out, y0, y1, y2, y3, m00, m01, m02, m03, m10, m11, m12, m1
     out[5] = min(s * smin, CLIP)
     out[6] = und
     out[7] = 1.0 if singular else 0.0
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def undelivered_power(
-    method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, P_ref, I_dc, U0dc, res
-):
-    r"""Vertical power that given currents leave undelivered, per phase (scalar numba kernel).
-
-    ``res[k] = P_ref[k] - (P_AC^k(I_sum^\pm) - 2 U_diff^{0DC} I_sum^{kDC})`` with the AC part as
-    seen by ``method`` (for Method 0, :math:`U_{diff}^{0DC}` is taken as 0). Feed ``res`` to
-    :func:`mmcsim.refcalc.udiff0.udiff0_estimate` to get the :math:`U_{diff}^{0DC}` error signal.
-
-    Parameters
-    ----------
-    method : int
-        0..4.
-    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm : complex
-        As in :func:`ac_additive_reference`.
-    Isum_p, Isum_n : complex
-        AC additive current phasors (e.g. the kernel's output).
-    P_ref, I_dc : ndarray of float64, shape (3,)
-        Vertical power references and DC additive currents.
-    U0dc : float
-        Applied :math:`U_{diff}^{0DC}`.
-    res : ndarray of float64, shape (3,)
-        Output.
-    """
-    u0 = 0.0 if method == 0 else U0dc
-    _method_ac_power(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm, Isum_p, Isum_n, res)
-    for k in range(3):
-        res[k] = P_ref[k] - (res[k] - 2.0 * u0 * I_dc[k])
-
-
-def delivered_power(
-    method: int,
-    Ug_p: complex,
-    Ug_n: complex,
-    Ud_p: complex,
-    Ud_n: complex,
-    Is_p: complex,
-    Is_n: complex,
-    Z_arm: complex,
-    Isum_p: complex,
-    Isum_n: complex,
-    I_dc: np.ndarray | None = None,
-    U0dc: float = 0.0,
-) -> np.ndarray:
-    r"""Vertical powers :math:`(P^a, P^b, P^c)` that a method's model assigns to given currents.
-
-    Parameters
-    ----------
-    method : int
-        0..4.
-    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, Z_arm : complex
-        As in :func:`ac_additive_reference`.
-    Isum_p, Isum_n : complex
-        AC additive current phasors.
-    I_dc : array_like of float, shape (3,), optional
-        DC additive currents (default zeros).
-    U0dc : float
-        :math:`U_{diff}^{0DC}` (ignored by Method 0).
-
-    Returns
-    -------
-    ndarray, shape (3,)
-        The identity evaluated with the method's voltages.
-    """
-    _check_method(method)
-    idc = np.zeros(3) if I_dc is None else np.ascontiguousarray(I_dc, dtype=float)
-    res = np.empty(3)
-    undelivered_power(
-        int(method), complex(Ug_p), complex(Ug_n), complex(Ud_p), complex(Ud_n),
-        complex(Is_p), complex(Is_n), complex(Z_arm), complex(Isum_p), complex(Isum_n),
-        np.zeros(3), idc, float(U0dc), res,
-    )
-    return -res
 
 
 @dataclass(frozen=True)
@@ -1333,26 +736,3 @@ def ac_additive_reference_batch(
         out[:, 0] + 1j * out[:, 1], out[:, 2] + 1j * out[:, 3], out[:, 4] > 0.5,
         out[:, 5].copy(), out[:, 6].copy(), out[:, 7] > 0.5, out,
     )
-
-
-def matrix_diagnostics(M: np.ndarray) -> dict[str, float]:
-    """Compute the determinant (square matrices) and singular values of a method matrix.
-
-    Parameters
-    ----------
-    M : ndarray, shape (3, 3) or (3, 4)
-        A matrix from :func:`method_matrix`.
-
-    Returns
-    -------
-    dict
-        ``det`` (NaN for 3x4), ``sigma_max``, ``sigma_min`` and ``rcond`` = sigma_min/sigma_max
-        (0 for the zero matrix).
-    """
-    M = np.asarray(M, dtype=float)
-    sv = np.linalg.svd(M, compute_uv=False)
-    det = float(np.linalg.det(M)) if M.shape[0] == M.shape[1] else float("nan")
-    smax = float(sv[0])
-    smin = float(sv[-1])
-    return {"det": det, "sigma_max": smax, "sigma_min": smin,
-            "rcond": smin / smax if smax > 0 else 0.0}

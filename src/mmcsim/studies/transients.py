@@ -3,7 +3,7 @@
 :func:`mechanism_signals` derives, from one run (recorded at the controller rate or finer), the
 quantities of the mechanism study (``docs/transients.md``): extracted sequences, the conditioning
 of the method's matrix (recomputed from the recorded phasors with
-:func:`mmcsim.refcalc.vertical.method_matrix`), the AC additive current references per phase
+:func:`mmcsim.refcalc.power_identity.method_matrix`), the AC additive current references per phase
 against their limit, the vertical power references, the arm-voltage headroom
 ``min(v_Csum - u*, u*)`` of every arm, and the horizontal and vertical energies (notch-filtered,
 as the controller sees them, and as one-cycle moving averages of the raw energies).
