@@ -34,14 +34,8 @@ from mmcsim.control.pll import pll_step
 from mmcsim.control.resonant import pir_step
 from mmcsim.faults.schedule import frt_current_at, grid_voltage_abc_rot
 from mmcsim.methods.compiled import call_method_at, method_at
-from mmcsim.plant.arms import (
-    _rebase_exact,
-    _rebase_fast,
-    arms_balance,
-    arms_charge,
-    arms_insert,
-    arms_measure,
-)
+from mmcsim.plant.arm_positions import _rebase_exact, _rebase_fast
+from mmcsim.plant.arms import arms_balance, arms_charge, arms_insert, arms_measure
 from mmcsim.plant.circuit import network_step, neutral_potential
 from mmcsim.plant.model import plant_measure, plant_step
 from mmcsim.refcalc.conditioning import grid_current_reference

@@ -191,7 +191,7 @@ def test_natural_merge_sort_is_the_stable_sort():
     ties (quantised), already sorted, reversed, all equal, a shifted block (the typical
     balancing input), runs interleaving by blocks of equal values, single elements; the order
     of equal keys is the previous order."""
-    from mmcsim.plant.arms import natural_merge_sort
+    from mmcsim.plant.merge_sort import natural_merge_sort
 
     rng = np.random.default_rng(12)
     cases = [rng.integers(0, 5, 40).astype(float), np.arange(30.0), np.arange(30.0)[::-1],
@@ -221,7 +221,7 @@ def test_natural_merge_sort_is_the_stable_sort():
 def test_natural_merge_sort_terminates_on_nan():
     """A NaN makes the comparisons inconsistent; the sort must still end with a permutation
     of its input (the merge by blocks takes at least one value per block)."""
-    from mmcsim.plant.arms import natural_merge_sort
+    from mmcsim.plant.merge_sort import natural_merge_sort
 
     rng = np.random.default_rng(3)
     for n in (5, 50, 433):
