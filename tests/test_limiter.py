@@ -281,45 +281,6 @@ def test_scale_rule_is_the_library_rule():
         assert b[7] == a[7]
 
 
-def test_scale_rule_is_the_array_kernels_dividing_by_the_scales_bit_for_bit():
-    """The limiter's solve is the reference kernel's (``vertical._method_solve``) in its
-    dividing form: on unlimited, regular points the currents are, to the last bit, those of
-    the array kernels on M / s and b / max|b|, scaled back by max|b| / s."""
-    from mmcsim.refcalc.linalg3 import _factor, _smallest_sv, _solve_refined
-
-    rng = np.random.default_rng(29)
-    M = np.empty((3, 4))
-    A = np.empty((4, 4))
-    v = np.empty((3, 4))
-    w = np.empty((8, 4))
-    out = np.empty(REF_OUT_SIZE)
-    checked = 0
-    for j in range(600):
-        method = j % 5
-        n = 4 if method in (1, 3) else 3
-        Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P_ref, I_dc, U0 = _ref_inputs(rng)
-        limited_reference(method, RULE_SCALE, 0.0, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n,
-                          P.Z_arm, P_ref, I_dc, U0, np.full(3, 1e12), out)
-        if out[8] != 1.0 or out[7]:
-            continue  # scaled or singular: not the path compared here
-        u0 = 0.0 if method == 0 else U0
-        b = P_ref + 2.0 * u0 * I_dc
-        bmax = float(np.max(np.abs(b)))
-        _build_matrix(method, Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P.Z_arm, M, w[6])
-        s = float(np.max(np.abs(M[:, :n])))
-        M[:, :n] /= s
-        bn = b / bmax
-        r_prod = _factor(M, n, A, v, w[0])
-        smin = _smallest_sv(M, n, abs(r_prod))
-        y = np.zeros(4)
-        _solve_refined(M, n, A, v, w[0], r_prod, bn, y, w[1], w[2])
-        x = (y * bmax) / s
-        assert (out[0], out[1], out[2], out[3]) == (x[2], x[3], x[0], x[1]), (j, method)
-        assert out[5] == s * smin, (j, method)
-        checked += 1
-    assert checked > 400
-
-
 def test_tiny_matrix_has_no_authority_only_where_its_reciprocal_is_taken():
     """A matrix whose largest entry is below TINY: the reference kernel (normalising by
     reciprocals, which would overflow) returns no current and flags it singular; the limiter

@@ -152,12 +152,16 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
             assert np.array_equal(M[:, j], p), (method, j, M[:, j] - p)
 
 
-def test_register_paths_are_the_array_kernels_bit_for_bit():
-    """The kernel's scalar paths, 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1, 3), against the
-    array kernels they stand for (``_build_matrix``, ``_factor``, ``_smallest_sv``,
-    ``_solve_refined``), step by step in the same order: the same currents and sigma_min to the
-    last bit on unlimited, regular points.
+@pytest.mark.parametrize("reciprocal", [True, False], ids=["kernel", "limiter"])
+def test_register_paths_are_the_array_kernels_bit_for_bit(reciprocal):
+    """The scalar solve (``vertical._method_solve``), 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1,
+    3), against the array kernels it stands for (``_build_matrix``, ``_factor``,
+    ``_smallest_sv``, ``_solve_refined``), step by step in the same order: the same currents
+    and sigma_min to the last bit on unlimited, regular points. In both of its forms: the
+    reference kernel's (the scales' reciprocals, currents y max|b| (1/s)) and the limiter's
+    (``RULE_SCALE`` without a limit: divided by the scales, currents (y max|b|) / s).
     """
+    from mmcsim.refcalc.limiter import REF_OUT_SIZE, RULE_SCALE, limited_reference
     from mmcsim.refcalc.linalg3 import _factor, _smallest_sv, _solve_refined
     from mmcsim.refcalc.power_identity import _build_matrix
 
@@ -166,7 +170,7 @@ def test_register_paths_are_the_array_kernels_bit_for_bit():
     A = np.empty((4, 4))
     v = np.empty((3, 4))
     w = np.empty((8, 4))
-    out = np.empty(OUT_SIZE)
+    out = np.empty(REF_OUT_SIZE)
     checked = 0
     for i in range(1000):
         method = i % 5
@@ -175,25 +179,33 @@ def test_register_paths_are_the_array_kernels_bit_for_bit():
         P = r.normal(scale=0.02, size=3)
         Idc = 0.28 + 0.02 * r.normal(size=3)
         U0 = 0.01 * r.normal()
-        ac_additive_reference(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"],
-                              op["Is_p"], op["Is_n"], op["Z_arm"], P, Idc, U0, 1e6, out)
-        if out[4] or out[7]:
-            continue  # limited or singular: not the path compared here
+        args = (op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"],
+                op["Z_arm"])
+        if reciprocal:
+            ac_additive_reference(method, *args, P, Idc, U0, 1e6, out)
+            if out[4] or out[7]:
+                continue  # limited or singular: not the path compared here
+        else:
+            limited_reference(method, RULE_SCALE, 0.0, *args, P, Idc, U0, np.full(3, 1e6), out)
+            if out[8] != 1.0 or out[7]:
+                continue  # scaled or singular: not the path compared here
         u0 = 0.0 if method == 0 else U0
         b = P + 2.0 * u0 * Idc
         bmax = float(np.max(np.abs(b)))
-        _build_matrix(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"],
-                      op["Is_n"], op["Z_arm"], M, w[6])
+        _build_matrix(method, *args, M, w[6])
         s = float(np.max(np.abs(M[:, :n])))
-        M[:, :n] *= 1.0 / s
-        bn = b * (1.0 / bmax)
+        if reciprocal:
+            M[:, :n] *= 1.0 / s
+            bn = b * (1.0 / bmax)
+        else:
+            M[:, :n] /= s
+            bn = b / bmax
         r_prod = _factor(M, n, A, v, w[0])
         smin = _smallest_sv(M, n, abs(r_prod))
         y = np.zeros(4)
         _solve_refined(M, n, A, v, w[0], r_prod, bn, y, w[1], w[2])
-        f = bmax * (1.0 / s)
-        assert out[0] == y[2] * f and out[2] == y[0] * f and out[3] == y[1] * f, (i, method)
-        assert out[1] == y[3] * f, (i, method)
+        x = y * (bmax * (1.0 / s)) if reciprocal else (y * bmax) / s
+        assert (out[0], out[1], out[2], out[3]) == (x[2], x[3], x[0], x[1]), (i, method)
         assert out[5] == s * smin, (i, method)
         checked += 1
     assert checked > 800
