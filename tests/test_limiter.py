@@ -33,14 +33,14 @@ from mmcsim.refcalc.limiter import (
     limited_reference,
     rated_arm_rms_current,
 )
-from mmcsim.refcalc.sequences import phase_phasor
-from mmcsim.refcalc.udiff0 import udiff0_bound
-from mmcsim.refcalc.vertical import (
+from mmcsim.refcalc.power_identity import (
     _build_matrix,
     _unit_current_powers,
-    ac_additive_reference,
     vertical_power_phase,
 )
+from mmcsim.refcalc.sequences import phase_phasor
+from mmcsim.refcalc.udiff0 import udiff0_bound
+from mmcsim.refcalc.vertical import TINY, ac_additive_reference
 
 P = MMCParams()
 W = P.omega
@@ -287,6 +287,27 @@ def test_scale_rule_is_the_library_rule():
         np.testing.assert_allclose(b[0:4], a[0:4], rtol=1e-9, atol=1e-9 * scale)
         assert b[5] == pytest.approx(a[5], rel=1e-9)
         assert b[7] == a[7]
+
+
+def test_tiny_matrix_has_no_authority_only_where_its_reciprocal_is_taken():
+    """A matrix whose largest entry is below TINY: the reference kernel (normalising by
+    reciprocals, which would overflow) returns no current and flags it singular; the limiter
+    (dividing by the scale) solves it like any other."""
+    rng = np.random.default_rng(31)
+    Ug_p, Ug_n, Ud_p, Ud_n, Is_p, Is_n, P_ref, I_dc, _ = _ref_inputs(rng)
+    k = 1e-160 / abs(Ud_p)  # differential voltage scaled so that |M| ~ 1e-160 < TINY
+    P_tiny = P_ref * 1e-170 / np.max(np.abs(P_ref))
+    a = np.empty(8)
+    b = np.empty(REF_OUT_SIZE)
+    for method in (2, 3):
+        ac_additive_reference(method, Ug_p, Ug_n, Ud_p * k, Ud_n * k, 0j, 0j, 0j, P_tiny,
+                              I_dc, 0.0, 1e12, a)
+        limited_reference(method, RULE_SCALE, 0.0, Ug_p, Ug_n, Ud_p * k, Ud_n * k, 0j, 0j,
+                          0j, P_tiny, I_dc, 0.0, np.full(3, 1e12), b)
+        assert a[7] == 1.0 and not np.any(a[0:4]), method
+        assert b[7] == 0.0 and b[8] == 1.0 and np.any(b[0:4]), method
+        assert 0.0 < b[5] < TINY  # sigma_min, in the units of M
+        assert abs(b[9] - 1.0) < 1e-9  # the request is delivered
 
 
 def test_clip_levers_are_the_identity():

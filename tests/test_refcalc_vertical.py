@@ -131,7 +131,7 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
     """Each column of the method matrix is the identity (``_method_ac_power``) at one unit
     unknown, to the last bit (Methods 0-3 write the entries out for U_sum = 0; a zero entry
     may differ in its sign only). Random points, and points with exact zeros."""
-    from mmcsim.refcalc.vertical import _build_matrix, _method_ac_power
+    from mmcsim.refcalc.power_identity import _build_matrix, _method_ac_power
 
     r = np.random.default_rng(77)
     M = np.empty((3, 4))
@@ -152,25 +152,25 @@ def test_matrix_entries_are_the_identity_at_unit_unknowns_bit_for_bit():
             assert np.array_equal(M[:, j], p), (method, j, M[:, j] - p)
 
 
-def test_register_paths_are_the_array_kernels_bit_for_bit():
-    """The kernel's scalar paths, 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1, 3), against the
-    array kernels they stand for (``_build_matrix``, ``_factor``, ``_smallest_sv``,
-    ``_solve_refined``), step by step in the same order: the same currents and sigma_min to the
-    last bit on unlimited, regular points.
+@pytest.mark.parametrize("reciprocal", [True, False], ids=["kernel", "limiter"])
+def test_register_paths_are_the_array_kernels_bit_for_bit(reciprocal):
+    """The scalar solve (``vertical._method_solve``), 3x3 (Methods 0, 2, 4) and 3x4 (Methods 1,
+    3), against the array kernels it stands for (``_build_matrix``, ``_factor``,
+    ``_smallest_sv``, ``_solve_refined``), step by step in the same order: the same currents
+    and sigma_min to the last bit on unlimited, regular points. In both of its forms: the
+    reference kernel's (the scales' reciprocals, currents y max|b| (1/s)) and the limiter's
+    (``RULE_SCALE`` without a limit: divided by the scales, currents (y max|b|) / s).
     """
-    from mmcsim.refcalc.vertical import (
-        _build_matrix,
-        _factor,
-        _smallest_sv,
-        _solve_refined,
-    )
+    from mmcsim.refcalc.limiter import REF_OUT_SIZE, RULE_SCALE, limited_reference
+    from mmcsim.refcalc.linalg3 import _factor, _smallest_sv, _solve_refined
+    from mmcsim.refcalc.power_identity import _build_matrix
 
     r = np.random.default_rng(2024)
     M = np.empty((3, 4))
     A = np.empty((4, 4))
     v = np.empty((3, 4))
     w = np.empty((8, 4))
-    out = np.empty(OUT_SIZE)
+    out = np.empty(REF_OUT_SIZE)
     checked = 0
     for i in range(1000):
         method = i % 5
@@ -179,25 +179,33 @@ def test_register_paths_are_the_array_kernels_bit_for_bit():
         P = r.normal(scale=0.02, size=3)
         Idc = 0.28 + 0.02 * r.normal(size=3)
         U0 = 0.01 * r.normal()
-        ac_additive_reference(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"],
-                              op["Is_p"], op["Is_n"], op["Z_arm"], P, Idc, U0, 1e6, out)
-        if out[4] or out[7]:
-            continue  # limited or singular: not the path compared here
+        args = (op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"], op["Is_n"],
+                op["Z_arm"])
+        if reciprocal:
+            ac_additive_reference(method, *args, P, Idc, U0, 1e6, out)
+            if out[4] or out[7]:
+                continue  # limited or singular: not the path compared here
+        else:
+            limited_reference(method, RULE_SCALE, 0.0, *args, P, Idc, U0, np.full(3, 1e6), out)
+            if out[8] != 1.0 or out[7]:
+                continue  # scaled or singular: not the path compared here
         u0 = 0.0 if method == 0 else U0
         b = P + 2.0 * u0 * Idc
         bmax = float(np.max(np.abs(b)))
-        _build_matrix(method, op["Ug_p"], op["Ug_n"], op["Ud_p"], op["Ud_n"], op["Is_p"],
-                      op["Is_n"], op["Z_arm"], M, w[6])
+        _build_matrix(method, *args, M, w[6])
         s = float(np.max(np.abs(M[:, :n])))
-        M[:, :n] *= 1.0 / s
-        bn = b * (1.0 / bmax)
+        if reciprocal:
+            M[:, :n] *= 1.0 / s
+            bn = b * (1.0 / bmax)
+        else:
+            M[:, :n] /= s
+            bn = b / bmax
         r_prod = _factor(M, n, A, v, w[0])
         smin = _smallest_sv(M, n, abs(r_prod))
         y = np.zeros(4)
         _solve_refined(M, n, A, v, w[0], r_prod, bn, y, w[1], w[2])
-        f = bmax * (1.0 / s)
-        assert out[0] == y[2] * f and out[2] == y[0] * f and out[3] == y[1] * f, (i, method)
-        assert out[1] == y[3] * f, (i, method)
+        x = y * (bmax * (1.0 / s)) if reciprocal else (y * bmax) / s
+        assert (out[0], out[1], out[2], out[3]) == (x[2], x[3], x[0], x[1]), (i, method)
         assert out[5] == s * smin, (i, method)
         checked += 1
     assert checked > 800
@@ -546,7 +554,7 @@ def test_smallest_singular_value_against_lapack(n):
     polynomial is only known to |d sigma| ~ sqrt(eps) sigma_max^2 / sigma_min (docs/theory.md
     section 4); required: 20 sqrt(eps) = 3e-7 in those units.
     """
-    from mmcsim.refcalc.vertical import _smallest_sv
+    from mmcsim.refcalc.linalg3 import _smallest_sv
 
     gen = np.random.default_rng(7)
     for k in range(3000):
@@ -576,7 +584,7 @@ def test_cubic_root_start_against_trigonometric_form():
     (fit error 9e-12; the Newton polish of the eigenvalue takes it on to rounding level), and
     h must be the root of h^2 (3 + 2 s h) = 1 (Newton's method in long double) to 1e-11.
     """
-    from mmcsim.refcalc.vertical import _cubic_root_h
+    from mmcsim.refcalc.linalg3 import _cubic_root_h
 
     r = np.r_[-1.0, 1.0, np.linspace(-1.0, 1.0, 20_001), 1.0 - np.logspace(-16, 0, 200)]
     s = np.sqrt(0.5 * (1.0 - r))
@@ -595,7 +603,7 @@ def test_cubic_root_start_against_trigonometric_form():
 def test_truncated_svd_solve_against_lapack(n):
     """The one-sided Jacobi truncated-SVD solution against numpy's lstsq with the same rank
     tolerance, on full-rank, rank-2 and rank-1 matrices (dropped singular values 1e-13)."""
-    from mmcsim.refcalc.vertical import _svd_solve
+    from mmcsim.refcalc.linalg3 import _svd_solve
 
     gen = np.random.default_rng(11)
     W = np.empty((4, 4))
