@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import xarray as xr  # noqa: E402
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from mmcsim import cli  # noqa: E402
@@ -291,10 +291,11 @@ def _edit_table(folder: Path, edit) -> Path:
 @given(kind=st.sampled_from(["outcome", "duplicate", "axis", "index", "number", "short"]),
        row=st.integers(0, 3), word=st.text(st.characters(categories=["L"]), min_size=1,
                                             max_size=12))
+@example(kind="number", row=0, word="True")  # a flag's word in a number column
 def test_a_damaged_sweep_table_is_refused_naming_file_and_line(kind, row, word, sweep,
                                                                 tmp_path_factory):
-    """The issue: an unknown outcome dropped runs from the counts, duplicated rows doubled them,
-    a torn cell gave "V must be ... got nan" without a file. Every row of the table is checked
+    """An unknown outcome would drop runs from the counts, a duplicated row double them, a torn
+    cell give "V must be ... got nan" without a file. Every row of the table is checked
     against the study's grid before a map is drawn."""
     import re
 

@@ -44,6 +44,9 @@ METRIC_COLUMNS = (
     "peak_E_ac_rel", "drift_at_clear_rel", "sustained_drift", "U0_saturated_s",
     "recovery_time_s", "v_sm_max_pu", "v_sm_min_pu", "i_arm_max_pu", "I_sum_ac_limited_s",
 )
+#: The metrics that are flags (``true``/``false`` in a sweep table); the others are numbers,
+#: except ``status`` and ``trip_cause`` (text).
+FLAG_COLUMNS = ("tripped", "sustained_drift")
 
 
 def run_metrics(

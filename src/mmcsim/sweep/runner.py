@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 from mmcsim._text import shown
 from mmcsim.io._atomic import write_bytes_atomic, write_text_atomic
+from mmcsim.results.metrics import FLAG_COLUMNS
 from mmcsim.results.outcomes import ERROR, OUTCOMES, run_outcome
 from mmcsim.sweep.study import GridPoint, Study
 
@@ -416,14 +417,19 @@ def _check_rows(table: Path, header: list[str], rows: list[dict[str, str]],
             if c in text_cols:
                 continue
             cell = normalise_cell(r[c])
-            if cell in ("", "true", "false"):
+            if c in FLAG_COLUMNS:
+                if cell not in ("", "true", "false"):
+                    raise ValueError(f"{where} (index {i}): {c} = {shown(r[c])} is not "
+                                     "allowed: must be true, false or empty (a damaged "
+                                     "table)")
+                continue
+            if cell == "":
                 continue
             try:
                 float(cell)
             except ValueError:
                 raise ValueError(f"{where} (index {i}): {c} = {shown(r[c])} is not allowed: "
-                                 "must be a number, true, false or empty (a damaged "
-                                 "table)") from None
+                                 "must be a number or empty (a damaged table)") from None
 
 
 def check_sweep_folder(out_dir: str | Path) -> tuple[dict, Path]:
