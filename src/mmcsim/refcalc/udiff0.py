@@ -35,8 +35,6 @@ KP_PAPER = 0.25
 KI_PAPER = 12.0
 
 _SQRT2 = math.sqrt(2.0)
-_C120 = -0.5
-_S120 = math.sqrt(3.0) / 2.0
 
 
 @njit(cache=True, _nrt=False)
