@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _chol5_factor(wk, o, floor, repl):
     """Lower Cholesky factor of the symmetric 5x5 matrix at wk[o:o+25], in place.
 
@@ -35,7 +35,7 @@ def _chol5_factor(wk, o, floor, repl):
             wk[o + 5 * i + j] = s / ljj
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _chol5_solve(wk, o, xo):
     """Solve L L^T x = r in place (L from :func:`_chol5_factor` at wk[o:], r at wk[xo:xo+5])."""
     for i in range(5):

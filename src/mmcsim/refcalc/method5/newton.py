@@ -203,6 +203,7 @@ def _newton(wk, Uh, eps):
             return STATUS_CAP, it
         for i in range(5):
             wk[_W + i] = wk[_T + i]
+        # re-evaluated for its Hessian: Hessians at the trials give the same bits but cost more
         psi = _dual_eval(wk, _W, Uh, eps, _F, True)
     return STATUS_CAP, MAX_NEWTON
 
