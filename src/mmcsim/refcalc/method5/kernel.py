@@ -1,4 +1,4 @@
-r"""Method 5's compiled kernels: one operating point, and a loop over many.
+r"""Method 5's compiled kernels of one operating point, with the caller's scratch.
 
 :func:`method5_core` (and its variants with a proximal centre and with a zero-sequence
 voltage) reads the problem off the Method-4 model, normalises it, and solves it with the fast
