@@ -261,3 +261,38 @@ def test_the_user_guide_says_where_each_command_writes_by_default():
                    "`map_<preset>_<resolution>/` for `map --preset`",
                    "`reproduce_out/` for `reproduce`", "`mmcsim map DIR`"):
         assert folder in para, folder
+
+
+def test_benchmarks_page_is_a_reference_page():
+    """docs/benchmarks.md stays under 200 lines, and every script its "Running the benchmarks"
+    block names is in benchmarks/."""
+    text = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) < 200
+    block = text.split("## Running the benchmarks", 1)[1].split("```bash", 1)[1].split("```")[0]
+    scripts = set(re.findall(r"benchmarks/([a-z_]+\.py)", block))
+    assert len(scripts) >= 8
+    for name in scripts:
+        assert (ROOT / "benchmarks" / name).is_file(), name
+
+
+def test_mooc_loader_runs_the_definitions_and_stops_before_the_solve(tmp_path):
+    """bench_mooc executes a MOOC-style file's definitions, never its solve or what follows."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_mooc",
+                                                  ROOT / "benchmarks" / "bench_mooc.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    names = "N Carm Rarm Larm Rf Lf f vdc Vm Sbase Ibase".split()
+    fake = tmp_path / "MMC.py"
+    fake.write_text("from scipy.integrate import solve_ivp\n"
+                    + "".join(f"{k} = {i + 1}.0\n" for i, k in enumerate(names))
+                    + "x0 = [0] * 12\n"
+                    + "def dxdt(t, x):\n    return [0.0] * 12\n"
+                    + "res = solve_ivp(dxdt, (0, 1), x0)\n"
+                    + "raise RuntimeError('ran past the solve')\n")
+    ns = mod.load_mooc(fake)
+    assert ns["dxdt"](0.0, ns["x0"]) == [0.0] * 12 and "res" not in ns
+    fake.write_text("x0 = [0] * 12\n")
+    with pytest.raises(SystemExit, match="no solve_ivp call"):
+        mod.load_mooc(fake)
