@@ -148,10 +148,10 @@ def interface_method(m: int, rec):
     par = method_params(meth, MMCParams(), sc.op, sc.control)
     state = np.zeros(meth.state_size)
     out = METHOD_OUTPUT.zeros(rec.shape[0])
-    _rows(meth.kernel, rec, par, state, out)
+    _rows(meth.kernel_at(par), rec, par, state, out)
     inp = rec.copy()
     inp["Isum_p_prev"], inp["Isum_n_prev"], inp["U0"] = out["Isum_p"], out["Isum_n"], out["U0"]
-    return meth.kernel, par, state, inp, out
+    return meth.kernel_at(par), par, state, inp, out
 
 
 def bench_interface(pts: tuple, n: int, repeat: int) -> dict:

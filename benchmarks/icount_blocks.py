@@ -351,9 +351,10 @@ def _copy_ctrl(ctrl):
 
 
 def _copy_plant(plant):
-    return plant._replace(st=plant.st.copy(),
-                          sm=plant.sm._replace(**{f: getattr(plant.sm, f).copy()
-                                                  for f in plant.sm._fields}))
+    sm = plant.sm
+    if sm is not None:
+        sm = sm._replace(**{f: getattr(sm, f).copy() for f in sm._fields})
+    return plant._replace(st=plant.st.copy(), sm=sm)
 
 
 def _measure_loop(cnt, label, lc, plant, ctrl, sched, rec, ls, stop):

@@ -125,7 +125,7 @@ def paper_controller(params: MMCParams, op: OperatingPoint, cc: ControlConfig,
     st = controller_initial_state(params, par, ss, cc)
     m = resolve_method(cc.method)
     m_par = method_params(m, params, op, cc)
-    ptr = method_pointer(m)
+    ptr = method_pointer(m, m_par)
     probe_method(m, m_par, rated_input(params, cc, ss))
     return Controller(PAPER, st, par, frt_table_array(frt_table), np.zeros(7), ptr.address,
                       METHOD_INPUT.zeros(), m_par, np.zeros(m.state_size),

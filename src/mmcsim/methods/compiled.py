@@ -38,7 +38,7 @@ from mmcsim.methods.interface import (
 GUARD = 64
 _CANARY = -7.7e307
 
-_POINTERS: dict[int, MethodPointer] = {}
+_POINTERS: dict[tuple[int, int], MethodPointer] = {}
 #: The method behind each address handed to the compiled loop (for messages).
 _BY_ADDRESS: dict[int, ReferenceMethod] = {}
 _BOUNDS_CHECKED: dict[int, tuple] = {}
@@ -57,8 +57,10 @@ class MethodPointer(types.WrapperAddressProtocol):
     Parameters
     ----------
     method : ReferenceMethod
-        The method; its kernel is compiled for :data:`SIGNATURE` here (or loaded from the
-        cache).
+        The method.
+    kernel : numba dispatcher, optional
+        The kernel to call (:meth:`ReferenceMethod.kernel_at`; default ``method.kernel``),
+        compiled for :data:`SIGNATURE` here (or loaded from the cache).
 
     Raises
     ------
@@ -66,17 +68,18 @@ class MethodPointer(types.WrapperAddressProtocol):
         If numba cannot compile the kernel for the interface.
     """
 
-    def __init__(self, method: ReferenceMethod) -> None:
+    def __init__(self, method: ReferenceMethod, kernel=None) -> None:
         self.method = method
+        self.kernel = method.kernel if kernel is None else kernel
         try:
-            method.kernel.compile(SIGNATURE.args)
+            self.kernel.compile(SIGNATURE.args)
         except Exception as exc:  # noqa: BLE001 - every compile failure is the method's
             raise MethodError(
                 f"reference method {method.name!r} does not compile for the interface "
                 f"kernel(inp, par, state, out) (docs/methods.md): {type(exc).__name__}: "
                 f"{_first_lines(exc)}") from None
         #: Address of the compiled kernel's C wrapper (what :func:`call_method_at` calls).
-        self.address = int(_get_wrapper_address(method.kernel, SIGNATURE))
+        self.address = int(_get_wrapper_address(self.kernel, SIGNATURE))
         _BY_ADDRESS[self.address] = method
 
     def __wrapper_address__(self) -> int:
@@ -96,22 +99,27 @@ def _idle_kernel(inp, par, state, out):
 IDLE = ReferenceMethod("idle", _idle_kernel, description="does nothing (open loop)")
 
 
-def method_pointer(method: ReferenceMethod) -> MethodPointer:
+def method_pointer(method: ReferenceMethod, par: np.ndarray | None = None) -> MethodPointer:
     """The compiled kernel of a method, once per process.
 
     Parameters
     ----------
     method : ReferenceMethod
         The method.
+    par : ndarray, optional
+        Its constants for a run: the kernel is the one that runs with them
+        (:meth:`ReferenceMethod.kernel_at`).
 
     Returns
     -------
     MethodPointer
     """
-    p = _POINTERS.get(id(method))
-    if p is None or p.method is not method:
-        p = MethodPointer(method)
-        _POINTERS[id(method)] = p
+    kernel = method.kernel_at(par)
+    key = (id(method), id(kernel))
+    p = _POINTERS.get(key)
+    if p is None or p.method is not method or p.kernel is not kernel:
+        p = MethodPointer(method, kernel)
+        _POINTERS[key] = p
     return p
 
 
@@ -189,7 +197,7 @@ def time_calls(method: ReferenceMethod, inputs: np.ndarray, par: np.ndarray) -> 
     float
         Seconds per call (one batch; take the best of several for a figure).
     """
-    ptr = method_pointer(method)
+    ptr = method_pointer(method, par)
     state = np.zeros(method.state_size)
     out = METHOD_OUTPUT.zeros()
     _call_all(ptr.address, inputs[:1], par, state, out[0])  # compiled and warm
@@ -239,7 +247,7 @@ def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
     MethodError
         On a write outside ``par`` or ``state`` or a non-finite output.
     """
-    ptr = method_pointer(method)
+    ptr = method_pointer(method, par)
     checked = _bounds_checked(method)
     if checked is not None:
         # the user's kernel once more with numba's bounds checks, on copies of its arrays:

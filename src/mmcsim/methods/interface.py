@@ -234,6 +234,10 @@ class ReferenceMethod:
         ``conditioning(Ug_p, Ug_n, Is_p, z_s, z_arm) -> sigma_min/sigma_max`` over arrays of
         per-unit phasors (as :func:`mmcsim.refcalc.conditioning.rcond_of`), drawn beside the
         survival maps; None: not drawn.
+    kernel_for : callable, optional
+        ``kernel_for(par) -> kernel``: for a method whose configurations run different code
+        paths, the kernel (same interface) that runs with the constants ``par``, so that a run
+        compiles only that path; None: always ``kernel``.
     """
 
     name: str
@@ -244,6 +248,7 @@ class ReferenceMethod:
     description: str = ""
     builtin: int | None = None
     conditioning: Callable[..., np.ndarray] | None = None
+    kernel_for: Callable[[np.ndarray], Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.state_size, int) or isinstance(self.state_size, bool) or not (
@@ -255,6 +260,12 @@ class ReferenceMethod:
             raise ValueError(f"method {self.name!r}: sets = {self.sets!r} is not allowed: must "
                              f"be a tuple of {', '.join(map(repr, OPTIONAL_OUTPUTS))}")
         object.__setattr__(self, "sets", tuple(self.sets))
+
+    def kernel_at(self, par: np.ndarray | None = None):
+        """The kernel that runs with the constants ``par`` (``kernel`` if not given)."""
+        if par is None or self.kernel_for is None:
+            return self.kernel
+        return self.kernel_for(par)
 
     @property
     def label(self) -> str:

@@ -40,38 +40,17 @@ _M, _A, _V, _W, _RO = 0, 12, 28, 40, 72
 STATE_SIZE = _RO + REF_OUT_SIZE
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def paper_kernel(inp, par, state, out):
-    """Methods 0-4 at one update (the reference-method interface, ``mmcsim.methods``).
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _scratch(state):
+    """The views of the scratch: matrix, QR factors, Householder vectors, vectors, output."""
+    return (state_matrix(state, _M, 3, 4), state_matrix(state, _A, 4, 4),
+            state_matrix(state, _V, 3, 4), state_matrix(state, _W, 8, 4),
+            state[_RO:STATE_SIZE])
 
-    Parameters
-    ----------
-    inp : record
-        :data:`~mmcsim.methods.interface.METHOD_INPUT`.
-    par : ndarray
-        ``[method, limiter mode, rule, lambda, rcond, P_und wanted]`` (:func:`paper_params`).
-    state : ndarray
-        Scratch of :data:`STATE_SIZE` entries.
-    out : record
-        :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
-    """
-    method = int(par[PAR_METHOD])
-    M = state_matrix(state, _M, 3, 4)
-    A = state_matrix(state, _A, 4, 4)
-    v = state_matrix(state, _V, 3, 4)
-    w = state_matrix(state, _W, 8, 4)
-    ro = state[_RO:STATE_SIZE]
-    if int(par[PAR_MODE]) == 0:
-        _reference_core(method, inp.Ug_p, inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n,
-                        inp.Z_arm, inp.P_ul, inp.I_dc, inp.U0, inp.I_max[0], ro, M, A, v,
-                        w[0], w[1], w[2], w[3], w[4], w[5], w[6], par[PAR_RCOND])
-        ro[8] = 1.0
-        ro[9] = 1.0
-    else:
-        limited_reference_core(method, int(par[PAR_RULE]), par[PAR_LAMBDA], inp.Ug_p,
-                               inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n, inp.Z_arm,
-                               inp.P_ul, inp.I_dc, inp.U0, inp.I_max, par[PAR_RCOND], ro, M,
-                               A, v, w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7])
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _write_outputs(method, inp, par, ro, out):
+    """The method outputs from the kernel output ``ro`` (shared by both paths)."""
     Isum_p = complex(ro[0], ro[1])
     Isum_n = complex(ro[2], ro[3])
     out.Isum_p = Isum_p
@@ -89,6 +68,79 @@ def paper_kernel(inp, par, state, out):
     out.singular = ro[7]
     out.scale = ro[8]
     out.delivered = ro[9]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def paper_limited_kernel(inp, par, state, out):
+    """Methods 0-4 inside per-phase limits with a rule (limiter modes 1 and 2).
+
+    Parameters as :func:`paper_kernel`.
+    """
+    method = int(par[PAR_METHOD])
+    M, A, v, w, ro = _scratch(state)
+    limited_reference_core(method, int(par[PAR_RULE]), par[PAR_LAMBDA], inp.Ug_p,
+                           inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n, inp.Z_arm,
+                           inp.P_ul, inp.I_dc, inp.U0, inp.I_max, par[PAR_RCOND], ro, M,
+                           A, v, w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7])
+    _write_outputs(method, inp, par, ro, out)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def paper_scaled_kernel(inp, par, state, out):
+    """Methods 0-4 by the library kernel: one fixed limit, the whole solution scaled (mode 0).
+
+    Parameters as :func:`paper_kernel`.
+    """
+    method = int(par[PAR_METHOD])
+    M, A, v, w, ro = _scratch(state)
+    _reference_core(method, inp.Ug_p, inp.Ug_n, inp.Ud_p, inp.Ud_n, inp.Is_p, inp.Is_n,
+                    inp.Z_arm, inp.P_ul, inp.I_dc, inp.U0, inp.I_max[0], ro, M, A, v,
+                    w[0], w[1], w[2], w[3], w[4], w[5], w[6], par[PAR_RCOND])
+    ro[8] = 1.0
+    ro[9] = 1.0
+    _write_outputs(method, inp, par, ro, out)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def paper_kernel(inp, par, state, out):
+    """Methods 0-4 at one update (the reference-method interface, ``mmcsim.methods``).
+
+    Runs :func:`paper_scaled_kernel` (limiter mode 0) or :func:`paper_limited_kernel`. A
+    run compiles only the one its mode uses (:func:`paper_kernel_for`): the library
+    kernel's solve, inlined for both matrix sizes, takes about as long to compile as the rest
+    of the closed loop.
+
+    Parameters
+    ----------
+    inp : record
+        :data:`~mmcsim.methods.interface.METHOD_INPUT`.
+    par : ndarray
+        ``[method, limiter mode, rule, lambda, rcond, P_und wanted]`` (:func:`paper_params`).
+    state : ndarray
+        Scratch of :data:`STATE_SIZE` entries.
+    out : record
+        :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
+    """
+    if int(par[PAR_MODE]) == 0:
+        paper_scaled_kernel(inp, par, state, out)
+    else:
+        paper_limited_kernel(inp, par, state, out)
+
+
+def paper_kernel_for(par: np.ndarray):
+    """The kernel that runs with the constants ``par``: the one path of :func:`paper_kernel`.
+
+    Parameters
+    ----------
+    par : ndarray
+        :func:`paper_params` output.
+
+    Returns
+    -------
+    numba dispatcher
+        :func:`paper_scaled_kernel` for limiter mode 0, :func:`paper_limited_kernel` otherwise.
+    """
+    return paper_scaled_kernel if int(par[PAR_MODE]) == 0 else paper_limited_kernel
 
 
 def paper_params(method: int):
@@ -143,5 +195,6 @@ def builtin_conditioning(method: int):
 #: The paper's methods, each one registered reference method.
 PAPER_METHODS = tuple(
     ReferenceMethod(str(m), paper_kernel, STATE_SIZE, ("U0",) if m == 0 else (),
-                    paper_params(m), METHOD_NAMES[m], m, builtin_conditioning(m))
+                    paper_params(m), METHOD_NAMES[m], m, builtin_conditioning(m),
+                    paper_kernel_for)
     for m in range(5))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import importlib
 import re
+from dataclasses import replace
 
 from mmcsim.methods.interface import ReferenceMethod, method_key, method_label, reference_method
 from mmcsim.methods.joint import JOINT_METHOD
@@ -149,16 +150,14 @@ def _import(path: str) -> ReferenceMethod:
         m = obj
         if m.name != path:
             # declared under another path (re-exported): record it under the one given
-            m = ReferenceMethod(path, m.kernel, m.state_size, m.sets, m.params, m.description,
-                                None, m.conditioning)
+            m = replace(m, name=path, builtin=None)
     elif callable(obj):
         try:
             m = reference_method(obj)
         except Exception as exc:  # noqa: BLE001
             raise _refuse(path, f"{type(exc).__name__}: {_short(exc)}") from None
         if m.name != path:
-            m = ReferenceMethod(path, m.kernel, m.state_size, m.sets, m.params, m.description,
-                                None, m.conditioning)
+            m = replace(m, name=path, builtin=None)
     else:
         raise _refuse(path, f"{attr!r} is a {type(obj).__name__}, not a function")
     _REGISTERED[path] = m

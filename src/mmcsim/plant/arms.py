@@ -271,10 +271,10 @@ def arms_balance(st, sm):
     ----------
     st : record
         Plant state (fields of :data:`ARM_STATE`), modified in place.
-    sm : Submodules
-        Per-submodule arrays.
+    sm : Submodules or None
+        Per-submodule arrays (None for the arm-averaged model).
     """
-    if st.model != SUBMODULE:
+    if sm is None or st.model != SUBMODULE:
         return
     exact = st.n_bal % RESUM_EVERY == 0
     st.n_bal += 1
@@ -321,14 +321,15 @@ def arms_insert(st, sm, u_ref, i_arm):
     ----------
     st : record
         Plant state (fields of :data:`ARM_STATE`), modified in place.
-    sm : Submodules
-        Per-submodule arrays (the positions that change are updated).
+    sm : Submodules or None
+        Per-submodule arrays (the positions that change are updated); None for the
+        arm-averaged model.
     u_ref : ndarray, shape (6,)
         Arm voltage references in V (held controller output).
     i_arm : ndarray, shape (6,)
         Arm currents in A at the start of the step (choose charging or discharging).
     """
-    if st.model == AVERAGED:
+    if sm is None or st.model == AVERAGED:
         C_arm = st.C_arm
         for j in range(6):
             vs = st.v_sum[j]
@@ -420,12 +421,12 @@ def arms_charge(st, sm, q):
     ----------
     st : record
         Plant state (fields of :data:`ARM_STATE`), modified in place.
-    sm : Submodules
-        Per-submodule arrays (not touched).
+    sm : Submodules or None
+        Per-submodule arrays (not touched; None for the arm-averaged model).
     q : ndarray, shape (6,)
         Charge :math:`\int i\,dt` of each arm over the step in C.
     """
-    if st.model == AVERAGED:
+    if sm is None or st.model == AVERAGED:
         C_arm = st.C_arm
         for j in range(6):
             st.v_sum[j] += st.m[j] * q[j] / C_arm
@@ -462,13 +463,13 @@ def arms_measure(st, sm, v_sum, v_max, v_min, E_arm):
     ----------
     st : record
         Plant state (fields of :data:`ARM_STATE`).
-    sm : Submodules
-        Per-submodule arrays.
+    sm : Submodules or None
+        Per-submodule arrays (None for the arm-averaged model).
     v_sum, v_max, v_min, E_arm : ndarray, shape (6,)
         Outputs in V, V, V and J.
     """
     N = st.N
-    if st.model == AVERAGED:
+    if sm is None or st.model == AVERAGED:
         for j in range(6):
             vs = st.v_sum[j]
             v_sum[j] = vs

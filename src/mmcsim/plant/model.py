@@ -67,8 +67,11 @@ class Plant(NamedTuple):
         One-element :data:`mmcsim.plant.circuit.NETWORK` record (constants).
     st : ndarray
         One-element :data:`PLANT_STATE` record (modified by the run).
-    sm : Submodules
-        Per-submodule arrays (placeholders of shape (6, 1) for the arm-averaged model).
+    sm : Submodules or None
+        Per-submodule arrays; None for the arm-averaged model. The model is then part of the
+        plant's type, so a run compiles only its own arm model: with ``sm is None`` the
+        per-submodule branches are pruned before numba types them (the per-submodule arm
+        kernels are a quarter of the closed loop's compile time).
     sub : ndarray, shape (rows, 6, N)
         The per-submodule recording, records of
         :data:`~mmcsim.plant.signals.SUBMODULE_SIGNALS` by recorded row, arm and submodule
@@ -77,7 +80,7 @@ class Plant(NamedTuple):
 
     net: np.ndarray
     st: np.ndarray
-    sm: Submodules
+    sm: Submodules | None
     sub: np.ndarray
 
 
@@ -126,7 +129,7 @@ def build_plant(params: MMCParams, model: str, sorting: bool = True,
         sm = make_submodules(vsm, Csm)
         arms_reset(r, sm)  # the sums of the per-submodule bookkeeping (v_sum re-summed)
     else:
-        sm = make_submodules(np.zeros((6, 1)), np.full((6, 1), params.C_SM))
+        sm = None
     return Plant(net, st, sm, submodule_recording(0, 1))
 
 
@@ -267,11 +270,15 @@ def plant_record(p, row):
     row : int
         Recorded row.
     """
-    if row >= p.sub.shape[0]:
+    if row < p.sub.shape[0]:
+        _record_submodules(p.st[0], p.sm, p.sub[row])
+
+
+@njit(cache=True, _nrt=False)
+def _record_submodules(st, sm, out):
+    """:func:`plant_record` of one row ``out`` (nothing for the arm-averaged model)."""
+    if sm is None:
         return
-    st = p.st[0]
-    sm = p.sm
-    out = p.sub[row]
     x, od, S = sm.x, sm.order, sm.S
     for j in range(6):
         Q = st.Q[j]
