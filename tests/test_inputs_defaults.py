@@ -121,7 +121,7 @@ def test_compilation_is_announced(tmp_path, capsys, monkeypatch):
             "--set", "fault.t_clear=0.02", "--no-figure"]
     assert cli.main([*args, "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    assert "compiling the simulation engine (first run only, about a minute)" in err
+    assert "compiling the simulation engine (first run only, under a minute)" in err
     assert cli.main([*args, "--out", str(tmp_path / "b"), "-q"]) == 0
     assert "compiling" not in capsys.readouterr().err
     monkeypatch.undo()

@@ -345,3 +345,80 @@ def test_state_matrix_is_the_reshaped_view():
     many(s2, 10000)
     junk = [np.ones(8) for _ in range(1000)]  # would reuse a freed block
     assert s2[0] == 10000.0 and all(j.sum() == 8.0 for j in junk)
+
+
+@pytest.mark.parametrize("limiter, rule", [("fixed", "scale"), ("headroom", "auto"),
+                                           ("fixed", "clip")])
+def test_each_limiter_mode_compiles_one_path_that_is_the_library(limiter, rule):
+    """Methods 0-4: the kernel a run compiles for its limiter mode (``kernel_for``), and the
+    kernel of every mode, give the library kernel's currents and flags to the bit (the fixed
+    limiter's scaled solution, or the per-phase limits), over random requests, sags and limits;
+    the checked call from Python goes to the chosen kernel."""
+    from mmcsim.control.controller import ControlConfig
+    from mmcsim.control.interface import method_params, rated_input
+    from mmcsim.methods import METHOD_OUTPUT, call_method, resolve_method
+    from mmcsim.methods.paper import (
+        PAR_LAMBDA,
+        PAR_MODE,
+        PAR_RULE,
+        paper_kernel,
+        paper_limited_kernel,
+        paper_scaled_kernel,
+    )
+    from mmcsim.plant.params import MMCParams, OperatingPoint
+    from mmcsim.plant.steady import steady_state
+    from mmcsim.refcalc.limiter import REF_OUT_SIZE, limited_reference
+    from mmcsim.refcalc.vertical import OUT_SIZE, ac_additive_reference
+
+    p, op = MMCParams(), OperatingPoint()
+    cc = ControlConfig(limiter=limiter, limit_rule=rule)
+    base = rated_input(p, cc, steady_state(p, op))
+    rng = np.random.default_rng(7)
+    for m in range(5):
+        meth = resolve_method(m)
+        par = method_params(meth, p, op, cc)
+        scaled = par[PAR_MODE] == 0
+        chosen = meth.kernel_at(par)
+        assert chosen is (paper_scaled_kernel if scaled else paper_limited_kernel)
+        assert meth.kernel_at(None) is paper_kernel
+        for _ in range(40):
+            inp = base.copy()
+            r = inp[0]
+            r["Ug_n"] = complex(*rng.normal(0.0, 0.3, 2)) * abs(r["Ug_p"])
+            r["P_ul"] = rng.normal(0.0, 0.05, 3) * p.S_n
+            r["I_max"] = (np.full(3, rng.uniform(0.0, 0.6)) if scaled
+                          else rng.uniform(0.0, 0.6, 3)) * p.I_base
+            args = (r["Ug_p"], r["Ug_n"], r["Ud_p"], r["Ud_n"], r["Is_p"], r["Is_n"],
+                    r["Z_arm"], r["P_ul"], r["I_dc"], r["U0"])
+            if scaled:
+                lib = np.zeros(OUT_SIZE)
+                ac_additive_reference(m, *args, r["I_max"][0], lib)
+            else:
+                lib = np.zeros(REF_OUT_SIZE)
+                limited_reference(m, int(par[PAR_RULE]), par[PAR_LAMBDA], *args, r["I_max"],
+                                  lib)
+            for kernel in (chosen, paper_kernel):
+                out = METHOD_OUTPUT.zeros()
+                kernel(inp[0], par, np.zeros(meth.state_size), out[0])
+                o = out[0]
+                got = [o["Isum_p"].real, o["Isum_p"].imag, o["Isum_n"].real, o["Isum_n"].imag,
+                       o["limited"], o["sigma_min"], o["undelivered"], o["singular"]]
+                assert np.array_equal(got, lib[:8]), (m, kernel, got, lib)
+        direct = METHOD_OUTPUT.zeros()
+        chosen(base[0], par, np.zeros(meth.state_size), direct[0])
+        via = call_method(meth, base, par, np.zeros(meth.state_size))
+        assert via.tobytes() == direct.tobytes()
+
+
+def test_an_averaged_plant_carries_no_submodule_arrays():
+    """The arm-averaged plant's ``sm`` is None: its type, not a run-time flag, selects the
+    model, so a run compiles only the branches of its own arm model."""
+    from mmcsim.plant.model import build_plant, is_submodule
+    from mmcsim.plant.params import MMCParams, OperatingPoint
+    from mmcsim.plant.steady import steady_state
+
+    p = MMCParams(N=20)
+    ss = steady_state(p, OperatingPoint())
+    avg, sub = build_plant(p, "averaged", ss=ss), build_plant(p, "submodule", ss=ss)
+    assert avg.sm is None and not is_submodule(avg)
+    assert sub.sm is not None and sub.sm.x.shape == (6, 20) and is_submodule(sub)

@@ -371,7 +371,7 @@ def main(args: argparse.Namespace) -> int:
         if est.wall_s > 10 or allow_large:
             note(f"{sc.name}: {est.text()} (estimate)")
         if engine_needs_compiling():
-            note("compiling the simulation engine (first run only, about a minute)...")
+            note("compiling the simulation engine (first run only, under a minute)...")
 
     bar, cb = progress_bar(sc.sim.t_end, args.quiet)
     t0 = time.perf_counter()

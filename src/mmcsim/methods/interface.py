@@ -262,7 +262,18 @@ class ReferenceMethod:
         object.__setattr__(self, "sets", tuple(self.sets))
 
     def kernel_at(self, par: np.ndarray | None = None):
-        """The kernel that runs with the constants ``par`` (``kernel`` if not given)."""
+        """The kernel that runs with the constants ``par``.
+
+        Parameters
+        ----------
+        par : ndarray, optional
+            The method's constants for a run (its ``params`` output).
+
+        Returns
+        -------
+        numba dispatcher
+            ``kernel_for(par)``; ``kernel`` without ``par`` or without ``kernel_for``.
+        """
         if par is None or self.kernel_for is None:
             return self.kernel
         return self.kernel_for(par)

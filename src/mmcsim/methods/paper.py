@@ -74,7 +74,16 @@ def _write_outputs(method, inp, par, ro, out):
 def paper_limited_kernel(inp, par, state, out):
     """Methods 0-4 inside per-phase limits with a rule (limiter modes 1 and 2).
 
-    Parameters as :func:`paper_kernel`.
+    Parameters
+    ----------
+    inp : record
+        :data:`~mmcsim.methods.interface.METHOD_INPUT`.
+    par : ndarray
+        ``[method, limiter mode, rule, lambda, rcond, P_und wanted]`` (:func:`paper_params`).
+    state : ndarray
+        Scratch of :data:`STATE_SIZE` entries.
+    out : record
+        :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
     """
     method = int(par[PAR_METHOD])
     M, A, v, w, ro = _scratch(state)
@@ -89,7 +98,16 @@ def paper_limited_kernel(inp, par, state, out):
 def paper_scaled_kernel(inp, par, state, out):
     """Methods 0-4 by the library kernel: one fixed limit, the whole solution scaled (mode 0).
 
-    Parameters as :func:`paper_kernel`.
+    Parameters
+    ----------
+    inp : record
+        :data:`~mmcsim.methods.interface.METHOD_INPUT`.
+    par : ndarray
+        ``[method, limiter mode, rule, lambda, rcond, P_und wanted]`` (:func:`paper_params`).
+    state : ndarray
+        Scratch of :data:`STATE_SIZE` entries.
+    out : record
+        :data:`~mmcsim.methods.interface.METHOD_OUTPUT`, filled.
     """
     method = int(par[PAR_METHOD])
     M, A, v, w, ro = _scratch(state)
