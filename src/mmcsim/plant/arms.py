@@ -137,7 +137,7 @@ ARM_STATE = (
 
 
 class Submodules(NamedTuple):
-    """Per-submodule arrays of the six arms (shape (6, 1) placeholders for the averaged model).
+    """Per-submodule arrays of the six arms (none for the arm-averaged plant: ``Plant.sm is None``).
 
     Attributes
     ----------
