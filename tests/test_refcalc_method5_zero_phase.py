@@ -158,7 +158,7 @@ def test_interior_point_answer_is_polished_onto_its_active_limits():
 def test_unit_current_powers_are_two_calls_of_the_identity_bit_for_bit():
     """The one-pass pair (limiter levers, Method 5's effective voltages) is _method_ac_power
     at I_sum+ = 1 and at I_sum+ = j, to the last bit, for every method."""
-    from mmcsim.refcalc.vertical import _method_ac_power, _unit_current_powers
+    from mmcsim.refcalc.power_identity import _method_ac_power, _unit_current_powers
 
     rng = np.random.default_rng(12)
     for _ in range(50):

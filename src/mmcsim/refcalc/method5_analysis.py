@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from mmcsim.refcalc.method5 import SCALE_PU
+from mmcsim.refcalc.power_identity import _EA, _build_matrix, _unit_current_powers
 from mmcsim.refcalc.sequences import abc_to_seq, phase_phasor
-from mmcsim.refcalc.vertical import _EA, _build_matrix, _unit_current_powers
 
 #: Voltage model -> vertical-module method whose 3x4 (all four AC unknowns) map it uses.
 MODELS = {"grid": 1, "diff": 3, "method4": 4}

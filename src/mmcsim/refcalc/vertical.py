@@ -82,9 +82,6 @@ from mmcsim.refcalc.power_identity import (
 )
 
 # names that Method 5's modules import from here (defined in power_identity)
-from mmcsim.refcalc.power_identity import _build_matrix as _build_matrix
-from mmcsim.refcalc.power_identity import _method_ac_power as _method_ac_power
-from mmcsim.refcalc.power_identity import _unit_current_powers as _unit_current_powers
 
 __all__ = [
     "CLIP",

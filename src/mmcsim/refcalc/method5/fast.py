@@ -14,6 +14,7 @@ import math
 
 from numba import njit
 
+from mmcsim.refcalc.linalg3 import _smallest_eig_gram
 from mmcsim.refcalc.method5.layout import (
     _AX,
     _AY,
@@ -25,7 +26,7 @@ from mmcsim.refcalc.method5.layout import (
     O5_SIGMA_MIN,
     O5_SINGULAR,
 )
-from mmcsim.refcalc.vertical import CLIP, _smallest_eig_gram
+from mmcsim.refcalc.vertical import CLIP
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)

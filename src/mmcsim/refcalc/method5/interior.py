@@ -47,7 +47,7 @@ from mmcsim.refcalc.method5.layout import (
     STATUS_CONSTRAINED,
 )
 from mmcsim.refcalc.method5.linalg import _chol5_factor, _chol5_solve
-from mmcsim.refcalc.vertical import _EA
+from mmcsim.refcalc.power_identity import _EA
 
 #: Interior-point fallback: iteration cap and tolerance (residual and complementarity gap).
 MAX_IPM = 40

@@ -55,16 +55,9 @@ from mmcsim.refcalc.method5_zero_phase import (
     no_current_u,
     zero_phase_solve,
 )
+from mmcsim.refcalc.power_identity import _EA, _unit_current_powers, vertical_power_phase
 from mmcsim.refcalc.sequences import phase_phasor
-from mmcsim.refcalc.vertical import (
-    _EA,
-    CLIP,
-    SQ_SAFE_LO,
-    _sc,
-    _sf,
-    _unit_current_powers,
-    vertical_power_phase,
-)
+from mmcsim.refcalc.vertical import CLIP, SQ_SAFE_LO, _sc, _sf
 
 #: Name of the method (``mmcsim.refcalc.METHOD_NAMES`` lists it with the paper's 0-4).
 METHOD5_NAME = "Method 5: U_diff + U_sum, joint I_sum+, I_sum-, U_diff^0DC allocation (QP)"

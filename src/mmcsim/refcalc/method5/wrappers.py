@@ -29,7 +29,7 @@ from mmcsim.refcalc.method5.layout import (
     WORK5_SIZE,
 )
 from mmcsim.refcalc.method5.scaling import SCALE5_SIZE, SCALE_SI
-from mmcsim.refcalc.vertical import _build_matrix, vertical_power_phase
+from mmcsim.refcalc.power_identity import _build_matrix, vertical_power_phase
 
 
 @njit(cache=True, error_model="numpy")
@@ -305,7 +305,7 @@ def method5_matrix(
 ) -> np.ndarray:
     r"""The scaled 3x5 matrix of Method 5 (for conditioning maps and checks).
 
-    Built from the identity: the Method-4 model of ``vertical._build_matrix`` for the current
+    Built from the identity: the Method-4 model of ``power_identity._build_matrix`` for the current
     columns, ``vertical_power_phase`` for the :math:`U_{diff}^{0DC}` column, then scaled.
 
     Parameters
