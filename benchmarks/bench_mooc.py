@@ -12,8 +12,8 @@ of your copy with ``--mooc``. The benchmark executes the file's statements up to
 and times, in this process and alternated round by round:
 
 - ``MMC.py`` as published: ``solve_ivp(dxdt, (0, 1.1), x0, t_eval=linspace(0, 1.1, 20000))``;
-- the same right-hand side at a tolerance whose error is comparable to a fixed 20 us step
-  (``--rtol``, default 1e-6, ``atol`` scaled by the state's size: 1 A, 1 V);
+- the same right-hand side at a tighter tolerance (``--rtol``, default 1e-6, ``atol`` 1 A and
+  1 V);
 - the same right-hand side with RK45 limited to mmcsim's 20 us step (``max_step``);
 - mmcsim's arm-averaged open loop on the same circuit (N, arm capacitance, arm and phase
   reactor impedances, DC and grid voltage of ``MMC.py``), 20 us RK4, references sampled every
