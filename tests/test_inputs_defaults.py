@@ -116,7 +116,7 @@ def test_plot_names_what_a_trimmed_result_lacks(trimmed, tmp_path, capsys):
 def test_compilation_is_announced(tmp_path, capsys, monkeypatch):
     import mmcsim.cli.run as run
 
-    monkeypatch.setattr(run, "engine_needs_compiling", lambda: True)
+    monkeypatch.setattr(run, "engine_needs_compiling", lambda model: True)
     args = ["run", "ac_C", "--set", "sim.t_end=0.03", "--set", "fault.t_start=0.01",
             "--set", "fault.t_clear=0.02", "--no-figure"]
     assert cli.main([*args, "--out", str(tmp_path / "a")]) == 0
@@ -126,7 +126,10 @@ def test_compilation_is_announced(tmp_path, capsys, monkeypatch):
     assert "compiling" not in capsys.readouterr().err
     monkeypatch.undo()
     assert run.engine_needs_compiling.__module__.startswith("mmcsim")  # the real probe
-    assert run.engine_needs_compiling() in (True, False, None)
+    for model in ("averaged", "submodule"):
+        assert run.engine_needs_compiling(model) in (True, False, None)
+    # the averaged loop has just run in this process: nothing to compile for that model
+    assert run.engine_needs_compiling("averaged") in (False, None)
 
 
 def test_the_progress_bar_leaves_its_line(monkeypatch):

@@ -422,3 +422,26 @@ def test_an_averaged_plant_carries_no_submodule_arrays():
     avg, sub = build_plant(p, "averaged", ss=ss), build_plant(p, "submodule", ss=ss)
     assert avg.sm is None and not is_submodule(avg)
     assert sub.sm is not None and sub.sm.x.shape == (6, 20) and is_submodule(sub)
+
+
+def test_the_bounds_check_covers_the_kernel_that_runs():
+    """A method that names its kernel by its constants (``kernel_for``) is bounds-checked on
+    that kernel: one writing past an output field is refused, however clean ``kernel`` is."""
+    from numba import njit
+
+    from mmcsim.methods import METHOD_INPUT, MethodError, ReferenceMethod, call_method
+
+    @njit
+    def clean(inp, par, state, out):
+        out.Isum_p = 0j
+
+    @njit
+    def overruns(inp, par, state, out):
+        for i in range(5):  # P_und has 3 entries
+            out.P_und[i] = 0.0
+
+    inp = METHOD_INPUT.zeros()
+    call_method(ReferenceMethod("tests:clean", clean), inp, np.zeros(0), np.zeros(0))
+    named = ReferenceMethod("tests:named", clean, kernel_for=lambda par: overruns)
+    with pytest.raises(MethodError, match="outside an array"):
+        call_method(named, inp, np.zeros(0), np.zeros(0))

@@ -584,3 +584,12 @@ def test_maps_draw_the_bound_table(reference, tmp_path):
     assert "bound_all_survivable" not in pd.read_csv(out / "map_summary.csv")
     with pytest.raises(ValueError, match="'bound'"):
         make_maps(out, bound="maybe")
+
+
+def test_a_worker_warms_each_arm_model_once():
+    """The loop is compiled once per arm model, so a worker warms each model it runs apart."""
+    from mmcsim.sweep import runner
+
+    runner.warm_up("averaged")
+    assert "averaged" in runner._WARMED
+    assert runner.warm_up("averaged") == 0.0

@@ -268,19 +268,35 @@ def stale_outputs(folder: Path) -> list[Path]:
     return [p for p in present if files.is_output(p.name, names, PLOT_KINDS)]
 
 
-def engine_needs_compiling() -> bool | None:
-    """Whether the engine will be compiled (no usable numba cache), None if unknown.
+def engine_needs_compiling(model: str = "averaged") -> bool | None:
+    """Whether the engine will be compiled for ``model`` (no usable numba cache), None if unknown.
+
+    The loop is compiled once per arm model (the plant's type differs: the arm-averaged plant
+    carries no per-submodule arrays), so the question is whether a version for that plant is
+    in memory or in the cache index.
+
+    Parameters
+    ----------
+    model : {"averaged", "submodule"}
+        The run's arm model.
 
     Returns
     -------
     bool or None
     """
     try:
+        from numba import types
+
         from mmcsim.sim.kernel import run_loop
 
-        if run_loop.signatures:
+        def for_model(sig) -> bool:
+            averaged = sig[1].types[2] == types.none  # the plant's ``sm`` field
+            return averaged == (model == "averaged")
+
+        if any(for_model(sig) for sig in run_loop.signatures):
             return False
-        return not bool(run_loop._cache._cache_file._load_index())
+        index = run_loop._cache._cache_file._load_index()
+        return not any(for_model(key[0]) for key in index)
     except Exception:  # noqa: BLE001 - private numba API: say nothing rather than fail
         return None
 
@@ -370,7 +386,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.quiet:
         if est.wall_s > 10 or allow_large:
             note(f"{sc.name}: {est.text()} (estimate)")
-        if engine_needs_compiling():
+        if engine_needs_compiling(sc.sim.model):
             note("compiling the simulation engine (first run only, under a minute)...")
 
     bar, cb = progress_bar(sc.sim.t_end, args.quiet)

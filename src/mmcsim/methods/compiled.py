@@ -41,7 +41,7 @@ _CANARY = -7.7e307
 _POINTERS: dict[tuple[int, int], MethodPointer] = {}
 #: The method behind each address handed to the compiled loop (for messages).
 _BY_ADDRESS: dict[int, ReferenceMethod] = {}
-_BOUNDS_CHECKED: dict[int, tuple] = {}
+_BOUNDS_CHECKED: dict[tuple[int, int], tuple] = {}
 
 
 class MethodError(ValueError):
@@ -206,16 +206,17 @@ def time_calls(method: ReferenceMethod, inputs: np.ndarray, par: np.ndarray) -> 
     return (time.perf_counter() - t0) / max(inputs.shape[0], 1)
 
 
-def _bounds_checked(method: ReferenceMethod):
-    """A copy of a method's kernel with numba's bounds checks (not cached), or None."""
-    hit = _BOUNDS_CHECKED.get(id(method))
-    if hit is not None and hit[0] is method:
-        return hit[1]
-    py = getattr(method.kernel, "py_func", None)
+def _bounds_checked(method: ReferenceMethod, kernel):
+    """A bounds-checked copy (not cached) of the method's kernel ``kernel``, or None (built-ins)."""
+    key = (id(method), id(kernel))
+    hit = _BOUNDS_CHECKED.get(key)
+    if hit is not None and hit[0] is method and hit[1] is kernel:
+        return hit[2]
+    py = getattr(kernel, "py_func", None)
     k = None
     if py is not None and method.builtin is None:
         k = numba.njit(boundscheck=True, error_model="numpy")(py)
-    _BOUNDS_CHECKED[id(method)] = (method, k)
+    _BOUNDS_CHECKED[key] = (method, kernel, k)
     return k
 
 
@@ -248,7 +249,7 @@ def call_method(method: ReferenceMethod, inp: np.ndarray, par: np.ndarray,
         On a write outside ``par`` or ``state`` or a non-finite output.
     """
     ptr = method_pointer(method, par)
-    checked = _bounds_checked(method)
+    checked = _bounds_checked(method, ptr.kernel)
     if checked is not None:
         # the user's kernel once more with numba's bounds checks, on copies of its arrays:
         # an index outside an array (a state, par or output field too short) is an error

@@ -81,8 +81,6 @@ from mmcsim.refcalc.power_identity import (
     vertical_power_phase,
 )
 
-# names that Method 5's modules import from here (defined in power_identity)
-
 __all__ = [
     "CLIP",
     "GRID_VOLTAGE_METHODS",

@@ -148,11 +148,11 @@ def _run_one(job: dict) -> dict:
     return row
 
 
-def _warm_up() -> None:
-    # compile (or load from the disk cache) the engine once per worker
+def _warm_up(model: str) -> None:
+    # compile (or load from the disk cache) the engine of the runs' arm model once per worker
     from mmcsim.studies.paper import paper_scenario as ps
 
-    s = ps("rated", 4, "averaged")
+    s = ps("rated", 4, model)
     s.with_(sim={"t_end": 0.002}).run()
 
 
@@ -258,7 +258,8 @@ def reproduce(
             rows.append(_run_one(j))
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=jobs, initializer=_warm_up) as ex:
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_warm_up,
+                                 initargs=(model,)) as ex:
             futs = [ex.submit(_run_one, j) for j in job_list]
             for f in as_completed(futs):
                 rows.append(f.result())

@@ -47,29 +47,34 @@ TABLE_NAME = "results.csv"
 TIMING_NAME = "timing.csv"
 BACKENDS = ("serial", "joblib", "dask")
 
-_WARMED = False
+_WARMED: set[str] = set()
 
 
 # ----------------------------------------------------------------------------- worker side
-def warm_up() -> float:
-    """Import the engine and run a tiny simulation once per process (loads the numba cache).
+def warm_up(model: str = "averaged") -> float:
+    """Run a tiny simulation of ``model`` once per process (loads or compiles its loop).
+
+    The loop is compiled once per arm model, so each model a worker runs is warmed apart.
+
+    Parameters
+    ----------
+    model : {"averaged", "submodule"}
+        Arm model of the runs that follow.
 
     Returns
     -------
     float
-        Wall time of the warm-up in s (0 if the process was already warm).
+        Wall time of the warm-up in s (0 if the process was already warm for ``model``).
     """
-    global _WARMED
-    if _WARMED:
+    if model in _WARMED:
         return 0.0
     t0 = time.perf_counter()
     from mmcsim.studies.scenario import scenario_from_dict
 
-    for model in ("averaged",):
-        # a 2 ms compile run of the process, not one of the user's: no budget check
-        scenario_from_dict({"sim": {"model": model, "t_end": 0.002, "rec_dt": 1e-3}}).run(
-            allow_large=True)
-    _WARMED = True
+    # a 2 ms compile run of the process, not one of the user's: no budget check
+    scenario_from_dict({"sim": {"model": model, "t_end": 0.002, "rec_dt": 1e-3}}).run(
+        allow_large=True)
+    _WARMED.add(model)
     return time.perf_counter() - t0
 
 
@@ -101,7 +106,9 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     from mmcsim.results.metrics import run_metrics
     from mmcsim.studies.scenario import scenario_from_dict
 
-    warm_up()
+    model = (scenario or {}).get("sim", {}).get("model", "averaged")
+    if model in ("averaged", "submodule"):
+        warm_up(model)
     t0 = time.perf_counter()
     row: dict[str, Any] = {"run_id": run_id}
     try:

@@ -9,7 +9,7 @@ Model (Method 4's, ``docs/theory.md`` section "Method 5"): the identity with
 i.e. phase k's vertical power depends on the AC additive current only through that phase's own
 phasor :math:`I_{sum}^k = I_{sum}^+ e^{j\alpha_k} + I_{sum}^- e^{-j\alpha_k}` and an effective
 voltage :math:`E^k`. :math:`E^k` is not re-derived here: it is read off the Method-4 model of
-:mod:`mmcsim.refcalc.vertical` (``_unit_current_powers``), and the DC column from
+:mod:`mmcsim.refcalc.power_identity` (``_unit_current_powers``), and the DC column from
 ``vertical_power_phase``.
 
 Problem, in scaled units (currents over ``I_ref``, :math:`U_{diff}^{0DC}` over ``U_ref``,
