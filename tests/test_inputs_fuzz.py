@@ -24,7 +24,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import pytest  # noqa: E402
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from mmcsim import cli  # noqa: E402
@@ -128,6 +128,10 @@ def check_outcome(rc: int, err: str) -> None:
 
 @settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(d=scenario_dicts())
+# found by this test: the U_dc refusal a huge U_n causes must name U_n (the key of the file)
+@example(d={"base": "ac_C", "sim": {"t_end": 0.05, "sorting": "false"},
+            "fault": {"t_start": 0.01, "t_clear": 0.03}, "params": {"N": 1, "U_n": 1e300},
+            "output": {"signals": ["u_g", "E_ul_f"]}})
 def test_fuzz_scenario_files(d):
     box = Sandbox()
     try:

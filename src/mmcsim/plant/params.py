@@ -141,7 +141,8 @@ class MMCParams:
                "'isolated' or 'earthed'")
         peak_phase = math.sqrt(2.0 / 3.0) * self.U_n
         require(self.U_dc > 1.2 * peak_phase, "U_dc", self.U_dc,
-               f"> 1.2 * peak phase voltage (> {1.2 * peak_phase:.0f} V) for a half-bridge MMC")
+               f"> 1.2 * peak phase voltage (> {1.2 * peak_phase:.6g} V with 'U_n' = "
+               f"{self.U_n:.6g} V) for a half-bridge MMC")
         self._check_circuit()
 
     def _check_circuit(self) -> None:
