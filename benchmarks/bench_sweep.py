@@ -13,7 +13,10 @@ Usage::
 
     PYTHONPATH=src python benchmarks/bench_sweep.py [--presets sequence bollen]
         [--resolution coarse fine dense] [--jobs 2] [--out /tmp/mmcsim_bench_sweep]
-        [--figures-dir docs/figures]
+        [--figures-dir docs/figures] [--robustness N]
+
+``--robustness N`` runs the robustness study of the paper's claims instead
+(:func:`mmcsim.sweep.robustness.robustness_study`, N configurations of 52 arm-averaged 3 s runs).
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from mmcsim._machine import cpu_model  # noqa: E402
+from mmcsim.studies.paper import TIMINGS  # noqa: E402
 from mmcsim.sweep import load_results, run_sweep  # noqa: E402
 from mmcsim.sweep.maps import make_maps  # noqa: E402
+from mmcsim.sweep.robustness import robustness_study  # noqa: E402
 from mmcsim.sweep.study import preset_study  # noqa: E402
 
 
@@ -51,8 +56,7 @@ def git_state() -> dict:
                 if not line[3:].startswith("src/mmcsim/sweep"))}
 
 
-def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path) -> dict:
-    study = preset_study(preset, resolution)
+def bench_one(study, jobs: int, out: Path, fig_dir: Path) -> dict:
     folder = out / study.name
     if folder.exists():
         shutil.rmtree(folder)
@@ -69,11 +73,14 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path)
         walls = [float(r["wall_s"]) for r in csv.DictReader(fh)]
     df = load_results(folder)
     counts = {}
-    for m, sub in df.groupby("control.method"):
+    # the robustness study names its cells "scenario/m<method>"
+    by = (df["control.method"] if "control.method" in df
+          else df["set.cell"].astype(str).str.partition("/m")[2])
+    for m, sub in df.groupby(by):
         vc = sub["outcome"].value_counts()
         counts[f"method_{m}"] = {k: int(v) for k, v in vc.items()}
     t_fig = time.perf_counter()
-    figs = make_maps(folder)
+    figs = make_maps(folder) if study.name.startswith("map_") else []
     t_fig = time.perf_counter() - t_fig
     copied = []
     for f in figs:
@@ -83,7 +90,8 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path)
             dst = fig_dir / f"sweep_{study.name}_{f.name}"
             shutil.copyfile(f, dst)
             copied.append(str(dst.relative_to(ROOT)) if dst.is_relative_to(ROOT) else str(dst))
-    sim_s = study.base.sim.t_end
+    sim_s = (study.base.sim.t_end if study.name.startswith("map_")
+             else TIMINGS["short"][2])
     out_d = {
         "study": study.name,
         "grid_points": study.size,
@@ -92,7 +100,8 @@ def bench_one(preset: str, resolution: str, jobs: int, out: Path, fig_dir: Path)
         "failed": res.n_failed,
         "simulated_s_per_run": sim_s,
         "model": study.base.sim.model,
-        "fault": {"t_start": study.base.fault.t_start, "t_clear": study.base.fault.t_clear},
+        "fault": {"t_start": study.base.fault.t_start, "t_clear": study.base.fault.t_clear}
+        if study.name.startswith("map_") else "the paper's cells (short timing)",
         "backend": "joblib",
         "workers": jobs,
         "wall_s": round(wall, 2),
@@ -121,6 +130,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "sweep.json")
     ap.add_argument("--figures-dir", type=Path, default=ROOT / "docs" / "figures",
                     help="where the map figures are copied (default docs/figures)")
+    ap.add_argument("--robustness", type=int, default=0, metavar="N",
+                    help="instead of the maps: the robustness study of the paper's claims with "
+                    "N configurations (200 in docs/reproduction.md; 52 runs each)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     code = git_state()
@@ -134,11 +146,18 @@ def main() -> None:
     }
     a.json.parent.mkdir(parents=True, exist_ok=True)
     from mmcsim.sweep.study import PRESETS
+    if a.robustness:
+        doc["benchmarks"].append(bench_one(robustness_study(a.robustness), a.jobs, a.out,
+                                           a.figures_dir))
+        a.json.write_text(json.dumps(doc, indent=1) + "\n")
+        print(f"wrote {a.json}", flush=True)
+        return
     for r in a.resolution:
         for p in a.presets:
             if r not in PRESETS[p]:  # "dense" is the 10,000-run sequence map only
                 continue
-            doc["benchmarks"].append(bench_one(p, r, a.jobs, a.out, a.figures_dir))
+            doc["benchmarks"].append(bench_one(preset_study(p, r), a.jobs, a.out,
+                                               a.figures_dir))
             a.json.write_text(json.dumps(doc, indent=1) + "\n")
             print(f"wrote {a.json}", flush=True)
 

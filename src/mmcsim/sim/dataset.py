@@ -12,7 +12,7 @@ energies:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,8 @@ def _var(v: Var, values: np.ndarray) -> tuple:
 
 
 def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
-               attrs: Mapping[str, Any] | None = None) -> xr.Dataset:
+               attrs: Mapping[str, Any] | None = None,
+               signals: Collection[str] | None = None) -> xr.Dataset:
     """Build the result dataset of a run.
 
     Parameters
@@ -44,6 +45,9 @@ def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
         engine's own record of parameters and settings (``out.attrs``).
     attrs : mapping, optional
         Further run attributes (e.g. ``scenario``, the fault window).
+    signals : collection of str, optional
+        Build only these variables (names of the signal table; a sweep that keeps only the
+        metrics asks for :data:`mmcsim.results.needs.METRIC_SIGNALS`); default: all.
 
     Returns
     -------
@@ -55,6 +59,10 @@ def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
     rec = out.rec
     t = np.array(rec["t"], dtype=np.float64)
     variables: dict[str, tuple] = {}
+
+    def wanted(name):
+        return signals is None or name in signals
+
     for v in RECORD_ROW:
         if v.name == "t":
             continue
@@ -62,20 +70,23 @@ def to_dataset(out: RunOutput, N: int, config: Mapping[str, Any] | None = None,
             if out.has_controller_signals:
                 sub = rec[v.name]
                 for c in v.record:
-                    variables[c.name] = _var(c, np.array(sub[c.name]))
+                    if wanted(c.name):
+                        variables[c.name] = _var(c, np.array(sub[c.name]))
             continue
-        variables[v.name] = _var(v, np.array(rec[v.name]))
+        if wanted(v.name):
+            variables[v.name] = _var(v, np.array(rec[v.name]))
     E = np.array(rec["E_arm"])
     leg = E[:, 0:3] + E[:, 3:6]
     derived = {
-        "v_mean": np.array(rec["v_sum"]) / N,
-        "E_t": E.sum(axis=1),
-        "E_ab": leg[:, 0] - leg[:, 1],
-        "E_ac": leg[:, 0] - leg[:, 2],
-        "E_ul": E[:, 0:3] - E[:, 3:6],
+        "v_mean": lambda: np.array(rec["v_sum"]) / N,
+        "E_t": lambda: E.sum(axis=1),
+        "E_ab": lambda: leg[:, 0] - leg[:, 1],
+        "E_ac": lambda: leg[:, 0] - leg[:, 2],
+        "E_ul": lambda: E[:, 0:3] - E[:, 3:6],
     }
     for v in DERIVED:
-        variables[v.name] = _var(v, derived[v.name])
+        if wanted(v.name):
+            variables[v.name] = _var(v, derived[v.name]())
     if out.submodules is not None:
         for v in SUBMODULE_SIGNALS:
             variables[v.name] = (("arm", "submodule"), np.array(out.submodules[v.name]),

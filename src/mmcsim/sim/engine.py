@@ -34,6 +34,7 @@ from mmcsim.sim.kernel import (
     TRIPPED,
     run_loop,
 )
+from mmcsim.sim.prefix import Snapshot
 from mmcsim.sim.signals import RECORD_ROW
 
 #: Most plant steps of any interval of a run (``t_end``, ``T_s``, ``rec_dt``, the balancing
@@ -173,6 +174,7 @@ def run_engine(
     raise_on_bound: bool = True,
     progress=None,
     record_submodules: bool = False,
+    state: tuple | None = None,
 ) -> RunOutput:
     """Run the compiled loop.
 
@@ -202,6 +204,10 @@ def run_engine(
         Also record every submodule's insertion and capacitor voltage at every recorded row
         (per-submodule model only; 16 bytes per submodule and row, refused above the memory
         limit of :data:`mmcsim.io.budget.LIMITS` before the run).
+    state : (ndarray, ndarray), optional
+        Loop state and record array to continue from, with ``plant`` and ``ctrl`` at the same
+        step (a copy of a :class:`mmcsim.sim.prefix.Snapshot`; not with ``record_submodules``);
+        default: step 0.
 
     Returns
     -------
@@ -211,6 +217,10 @@ def run_engine(
     if plant is None:
         plant = build_plant(params, cfg.model, cfg.sorting, ss=steady_state(params, op))
     lc, ls, rec = loop_records(params, cfg)
+    if state is not None:
+        require(not record_submodules, "record_submodules", record_submodules,
+                "False when a run continues from a snapshot")
+        ls, rec = state
     if record_submodules:
         require(is_submodule(plant), "record_submodules", record_submodules,
                "False for the arm-averaged model (it has no submodules)")
@@ -276,6 +286,32 @@ def run_engine(
             f"reference method {name!r} returned a non-finite {', '.join(bad) or 'output'} "
             f"at t = {last[0]:.6f} s; its inputs: {describe_record(ctrl.m_in[0], 40)}")
     return out
+
+
+def run_prefix(params: MMCParams, cfg: SimConfig, grid_schedule: np.ndarray, ctrl: Controller,
+               plant: Plant, stop: int) -> Snapshot | None:
+    """Run steps 0 to ``stop - 1`` of a run and return its state there.
+
+    Parameters
+    ----------
+    params, cfg, grid_schedule, ctrl, plant
+        As for :func:`run_engine` (``plant`` and ``ctrl`` are advanced in place and belong to
+        the snapshot).
+    stop : int
+        Step at which the prefix ends (a multiple of the steps per controller period).
+
+    Returns
+    -------
+    Snapshot or None
+        None if the run stopped before ``stop`` (trip, bound, method failure): its own run
+        from step 0 reports that.
+    """
+    lc, ls, rec = loop_records(params, cfg)
+    sched = np.ascontiguousarray(grid_schedule, dtype=np.float64)
+    run_loop(lc[0], plant, ctrl, sched, rec, ls[0], min(stop, int(lc[0]["n_steps"])))
+    if int(ls[0]["code"]) != 0 or int(ls[0]["step"]) != stop:
+        return None
+    return Snapshot(plant, ctrl, ls, rec)
 
 
 def loop_records(params: MMCParams, cfg: SimConfig) -> tuple:

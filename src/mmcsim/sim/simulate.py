@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import asdict, replace
 from typing import Any
 
 from mmcsim._text import shown
-from mmcsim.control.controller import ControlConfig
+from mmcsim.control.controller import ControlConfig, frt_table_array
 from mmcsim.control.interface import paper_controller
 from mmcsim.faults.schedule import GridSchedule
 from mmcsim.methods import ReferenceMethod, resolve_method
@@ -16,7 +16,9 @@ from mmcsim.plant.params import MMCParams, OperatingPoint
 from mmcsim.plant.steady import steady_state
 from mmcsim.results import Result
 from mmcsim.sim.dataset import to_dataset
-from mmcsim.sim.engine import SimConfig, run_engine
+from mmcsim.sim.engine import SimConfig, run_engine, run_prefix
+from mmcsim.sim.prefix import PrefixCache, copy_snapshot, prefix_key, prefix_steps
+from mmcsim.sim.signals import check_signal_names
 
 
 def simulate(
@@ -30,6 +32,8 @@ def simulate(
     raise_on_bound: bool = True,
     progress=None,
     record_submodules: bool = False,
+    prefix: PrefixCache | None = None,
+    signals: Collection[str] | None = None,
 ) -> Result:
     """Run one closed-loop simulation from the steady state of the operating point.
 
@@ -59,6 +63,14 @@ def simulate(
         Also record every submodule's insertion and capacitor voltage (variables ``inserted``
         and ``v_sm``, dimensions time, arm, submodule; per-submodule model only,
         :func:`mmcsim.sim.engine.run_engine`).
+    prefix : PrefixCache, optional
+        Start from the stored state of an earlier run that is the same up to this run's first
+        grid event, and store this run's state there for the next (:mod:`mmcsim.sim.prefix`;
+        the result is the same to the bit).
+    signals : collection of str, optional
+        Keep only these signals in the result (names of ``mmcsim list signals``; a sweep that
+        keeps only the metrics asks for :data:`mmcsim.results.needs.METRIC_SIGNALS`);
+        default: all.
 
     Returns
     -------
@@ -74,13 +86,30 @@ def simulate(
             f"parameter 'T_s' = {shown(sim.T_s)} of SimConfig differs from ControlConfig.T_s = "
             f"{shown(control.T_s)}: they must be equal"
         )
+    if signals is not None:
+        check_signal_names(signals, "parameter 'signals'")
     grid = grid or GridSchedule((), u_base_phase=params.U_base)
-    ss = steady_state(params, op)
-    ctrl = paper_controller(params, op, control, ss, grid.frt_table(), sim.delay_samples)
-    plant = build_plant(params, sim.model, sim.sorting, ss=ss)
-    out = run_engine(params, sim, grid.voltage_table(), ctrl, op=op, plant=plant,
+    table = grid.voltage_table()
+    frt = frt_table_array(grid.frt_table())
+    key = None
+    if prefix is not None and not record_submodules and progress is None:
+        n0 = prefix_steps(sim.dt, sim.T_s, table)
+        key = prefix_key(params, op, control, sim, table, frt, n0)
+    snap = prefix.get(key) if key is not None else None
+    if snap is None and key is not None:
+        # the first run of its group: its prefix, run once and stored (None: it stopped)
+        snap = run_prefix(params, sim, table, *_start(params, op, control, sim, frt), n0)
+        if snap is not None:
+            prefix.put(key, snap, resolve_method(control.method))
+    if snap is not None:
+        snap = copy_snapshot(snap, frt)
+        ctrl, plant, state = snap.ctrl, snap.plant, (snap.ls, snap.rec)
+    else:
+        ctrl, plant = _start(params, op, control, sim, frt)
+        state = None
+    out = run_engine(params, sim, table, ctrl, op=op, plant=plant,
                      raise_on_bound=raise_on_bound, progress=progress,
-                     record_submodules=record_submodules)
+                     record_submodules=record_submodules, state=state)
     resolved = {
         "params": params.to_dict(),
         "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},
@@ -89,7 +118,14 @@ def simulate(
         "grid": repr(grid),
         **(config or {}),
     }
-    return Result(to_dataset(out, params.N, resolved, attrs))
+    return Result(to_dataset(out, params.N, resolved, attrs, signals))
+
+
+def _start(params, op, control, sim, frt) -> tuple:
+    """Controller and plant of a run at step 0 (the steady state of the operating point)."""
+    ss = steady_state(params, op)
+    return (paper_controller(params, op, control, ss, frt, sim.delay_samples),
+            build_plant(params, sim.model, sim.sorting, ss=ss))
 
 
 def check_method(method, params: MMCParams | None = None, op: OperatingPoint | None = None,

@@ -127,11 +127,12 @@ def _run_one(job: dict) -> dict:
     """Worker: run one scenario, save it, return its table row (top level for pickling)."""
     from mmcsim.io.netcdf import save_result
     from mmcsim.io.paths import inside, name_component
+    from mmcsim.sim import prefix
 
     scn = job_scenario(job)
     t0 = time.perf_counter()
     # checked by reproduce() before dispatch, with the caller's limits and allow_large
-    ds = scn.run(allow_large=True).to_xarray()
+    ds = scn.run(allow_large=True, prefix=prefix.PROCESS).to_xarray()
     wall = time.perf_counter() - t0
     m = run_metrics(ds)
     ts, tc = scn.fault.t_start, scn.fault.t_clear

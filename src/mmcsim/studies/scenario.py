@@ -210,7 +210,8 @@ class Scenario:
         return replace(self, **kw)
 
     def run(self, progress=None, raise_on_bound: bool = False,
-            allow_large: bool = False, record_submodules: bool = False) -> Result:
+            allow_large: bool = False, record_submodules: bool = False,
+            prefix=None, signals=None) -> Result:
         """Simulate the scenario; the result carries the resolved configuration.
 
         Parameters
@@ -225,6 +226,11 @@ class Scenario:
         record_submodules : bool
             Also record every submodule's insertion and capacitor voltage at every recorded
             row (per-submodule model; :func:`mmcsim.sim.simulate.simulate`).
+        prefix : PrefixCache, optional
+            Share the steps before the fault with earlier runs of the same configuration
+            (:class:`mmcsim.sim.prefix.PrefixCache`; the same result to the bit).
+        signals : collection of str, optional
+            Keep only these signals in the result (default: all).
 
         Returns
         -------
@@ -247,7 +253,7 @@ class Scenario:
                    "fault_t_start_s": self.fault.t_start if faulted else -1.0,
                    "fault_t_clear_s": self.fault.t_clear if faulted else -1.0},
             config=self.to_dict(), raise_on_bound=raise_on_bound, progress=progress,
-            record_submodules=record_submodules)
+            record_submodules=record_submodules, prefix=prefix, signals=signals)
 
     @classmethod
     def from_result(cls, res: Result) -> Scenario:

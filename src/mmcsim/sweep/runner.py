@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 from mmcsim._text import shown
 from mmcsim.io._atomic import write_bytes_atomic, write_text_atomic
 from mmcsim.results.metrics import FLAG_COLUMNS
+from mmcsim.results.needs import METRIC_SIGNALS
 from mmcsim.results.outcomes import ERROR, OUTCOMES, run_outcome
 from mmcsim.sweep.study import GridPoint, Study
 
@@ -104,6 +105,7 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
         ``worker`` and optionally ``netcdf`` (bytes).
     """
     from mmcsim.results.metrics import run_metrics
+    from mmcsim.sim import prefix
     from mmcsim.studies.scenario import scenario_from_dict
 
     model = (scenario or {}).get("sim", {}).get("model", "averaged")
@@ -117,7 +119,9 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
         sc = scenario_from_dict(scenario)
         # the run's budget was checked by run_sweep before dispatch, with the caller's
         # limits and allow_large (a second check here would ignore both)
-        ds = sc.run(allow_large=True).to_xarray()
+        # a run whose dataset is not saved builds only what its metrics read
+        ds = sc.run(allow_large=True, prefix=prefix.PROCESS,
+                    signals=None if want_netcdf else METRIC_SIGNALS).to_xarray()
         m = run_metrics(ds)
         row.update({k: m[k] for k in metrics})
         row["outcome"] = run_outcome(m)
