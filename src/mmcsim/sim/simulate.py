@@ -95,14 +95,17 @@ def simulate(
     if prefix is not None and not record_submodules and progress is None:
         n0 = prefix_steps(sim.dt, sim.T_s, table)
         key = prefix_key(params, op, control, sim, table, frt, n0)
-    snap = prefix.get(key) if key is not None else None
-    if snap is None and key is not None:
-        # the first run of its group: its prefix, run once and stored (None: it stopped)
-        snap = run_prefix(params, sim, table, *_start(params, op, control, sim, frt), n0)
-        if snap is not None:
-            prefix.put(key, snap, resolve_method(control.method))
+    snap = None
+    if key is not None:
+        stored = prefix.get(key)
+        if stored is not None:
+            snap = copy_snapshot(stored, frt)
+        else:
+            # the first run of its group runs its prefix and stores a copy (None: it stopped)
+            snap = run_prefix(params, sim, table, *_start(params, op, control, sim, frt), n0)
+            if snap is not None:
+                prefix.put(key, snap, resolve_method(control.method))
     if snap is not None:
-        snap = copy_snapshot(snap, frt)
         ctrl, plant, state = snap.ctrl, snap.plant, (snap.ls, snap.rec)
     else:
         ctrl, plant = _start(params, op, control, sim, frt)
