@@ -80,7 +80,11 @@ def copy_snapshot(s: Snapshot, frt: np.ndarray | None = None) -> Snapshot:
     ctrl = _copied(s.ctrl)
     if frt is not None:
         ctrl = ctrl._replace(frt=frt)
-    return Snapshot(_copied(s.plant), ctrl, s.ls.copy(), s.rec.copy())
+    # the rows written so far; the rest zeros, as loop_records makes them (np.zeros is lazy)
+    rec = np.zeros(s.rec.shape, s.rec.dtype)
+    ir = int(s.ls[0]["ir"])
+    rec[:ir] = s.rec[:ir]
+    return Snapshot(_copied(s.plant), ctrl, s.ls.copy(), rec)
 
 
 def prefix_steps(dt: float, T_s: float, table: np.ndarray) -> int:
