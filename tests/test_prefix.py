@@ -9,6 +9,7 @@ import pytest
 
 from mmcsim.control.controller import frt_table_array
 from mmcsim.methods import resolve_method
+from mmcsim.methods.registry import _REGISTERED
 from mmcsim.results.metrics import run_metrics
 from mmcsim.results.outcomes import run_outcome
 from mmcsim.sim.prefix import PrefixCache, prefix_key, prefix_steps
@@ -47,11 +48,41 @@ def _differs(a, b) -> str | None:
     return None if repr(ka) == repr(kb) else "attrs"
 
 
+#: a user method whose persistent state changes its output at every sample (a counter)
+COUNTER = """
+import math
+from mmcsim.methods import reference_method
+
+@reference_method(state_size=1)
+def counter(inp, par, state, out):
+    state[0] += 1.0
+    out.Isum_p = complex(50.0 * math.sin(0.003 * state[0]), 0.0)
+    out.Isum_n = 0j
+    out.scale = 1.0
+    out.delivered = 1.0
+"""
+
+
+@pytest.fixture
+def counter_method(tmp_path, monkeypatch):
+    """The import path of :data:`COUNTER`, in a module outside the source tree."""
+    (tmp_path / "prefix_counter.py").write_text(COUNTER, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "prefix_counter:counter"
+
+
+def _same_alone_and_shared(scenarios, cache):
+    """Run each scenario from step 0 and with the cache; the names of those that differ."""
+    return [i for i, sc in enumerate(scenarios)
+            if _differs(sc.run(allow_large=True).to_xarray(),
+                        sc.run(allow_large=True, prefix=cache).to_xarray()) is not None]
+
+
 @pytest.mark.parametrize("model", ["averaged", "submodule"])
 def test_a_mixed_group_is_identical_run_by_run(model):
-    """A tripping, a drifting and a surviving run of one group, Methods 0 and 5 (a method with
-    persistent state), twice each: every run with the shared prefix equals its run from step 0
-    to the bit, and each group's prefix ran once."""
+    """A tripping, a drifting and a surviving run of one group, Methods 0 and 5, twice each:
+    every run with the shared prefix equals its run from step 0 to the bit, and each group's
+    prefix ran once."""
     cache = PrefixCache()
     outcomes = {}
     for method in (0, 5):
@@ -66,6 +97,25 @@ def test_a_mixed_group_is_identical_run_by_run(model):
     # the group is mixed: with the 1 pu arm current level, Method 0 survives, drifts, trips
     if model == "averaged":
         assert [outcomes[0, n] for n in SAGS] == list(SAGS)
+
+
+def test_the_method_state_and_the_frt_set_point_carry_over(counter_method):
+    """A method whose state changes its output every sample (the state at the snapshot must be
+    the prefix's, not a fresh one), and runs of one group with different FRT current
+    set-points (each continues with its own table): all identical to their runs from step 0,
+    and the set-points do change the runs."""
+    cache = PrefixCache()
+    runs = [_scenario(sag, counter_method) for sag in SAGS.values()]
+    for i_s in ([0.0, 0.8], [0.0, -0.5], None):
+        fault = {"kind": "sequence", "t_start": 0.2, "t_clear": 0.45, "u_pos": [0.5, 0.0],
+                 "u_neg": [0.0, 0.0], **({"i_s_pos": i_s} if i_s else {})}
+        runs.append(scenario_from_dict({"control": {"method": 4},
+                                        "sim": {"t_end": 0.6, "rec_dt": 1e-3},
+                                        "fault": fault}))
+    assert _same_alone_and_shared(runs, cache) == []
+    assert cache.hits == 4 and cache.misses == 2
+    i_s = [sc.run(allow_large=True)["i_s"].values for sc in runs[3:]]
+    assert not np.array_equal(i_s[0], i_s[1]) and not np.array_equal(i_s[0], i_s[2])
 
 
 def test_runs_with_different_prefixes_do_not_share():
@@ -102,11 +152,14 @@ def test_a_method_registered_again_under_its_name_does_not_share():
     n0 = prefix_steps(sc.sim.dt, sc.sim.T_s, table)
     assert prefix_key(sc.params, sc.op, sc.control, sc.sim, table, frt, 0) is None
     keys, held = [], []  # held: as the cache holds its method (no reuse of an id)
-    for m in (4, 2):
-        held.append(replace(resolve_method(m), name="tests.prefix:method", builtin=None))
-        cc = replace(sc.control, method=held[-1])
-        assert cc.method == "tests.prefix:method"
-        keys.append(prefix_key(sc.params, sc.op, cc, sc.sim, table, frt, n0))
+    try:
+        for m in (4, 2):
+            held.append(replace(resolve_method(m), name="tests.prefix:method", builtin=None))
+            cc = replace(sc.control, method=held[-1])
+            assert cc.method == "tests.prefix:method"
+            keys.append(prefix_key(sc.params, sc.op, cc, sc.sim, table, frt, n0))
+    finally:
+        _REGISTERED.pop("tests.prefix:method", None)
     assert keys[0] != keys[1]
 
 
@@ -120,3 +173,17 @@ def test_the_cache_keeps_the_most_recently_used():
     assert res == [None] * 5
     # 0.2 miss, 0.3 miss, 0.2 hit, 0.35 miss (drops 0.3), 0.3 miss again
     assert (cache.hits, cache.misses, len(cache)) == (1, 4, 2)
+
+
+def test_the_cache_holds_at_most_its_memory():
+    """Snapshots beyond ``max_bytes`` go, the least recently used first; a single snapshot
+    larger than the budget is still kept (the next runs of its group use it)."""
+    sc = _scenario(SAGS["survives"])
+    small = PrefixCache(max_bytes=1)
+    for t_start in (0.2, 0.3):
+        s = _scenario(SAGS["survives"], t_start=t_start)
+        assert _differs(s.run(allow_large=True).to_xarray(),
+                        s.run(allow_large=True, prefix=small).to_xarray()) is None
+        assert len(small) == 1
+    sc.run(allow_large=True, prefix=small)
+    assert (small.hits, small.misses) == (0, 3)  # 0.2 was dropped for 0.3

@@ -597,25 +597,29 @@ def test_a_worker_warms_each_arm_model_once():
 
 def test_a_run_without_netcdf_builds_only_what_its_metrics_read():
     """A sweep run whose dataset is not saved builds only the metric signals and shares its
-    pre-fault steps with the runs before it; its row is that of the run that saves the full
-    dataset, cell for cell, for a tripping and a surviving run."""
+    pre-fault steps with the runs before it; its row is, in every metric column, that of the
+    run that saves the full dataset and runs its own prefix, for a tripping and a surviving
+    run."""
     import xarray as xr
 
+    from mmcsim.results.metrics import METRIC_COLUMNS
     from mmcsim.results.needs import METRIC_SIGNALS
     from mmcsim.sim import prefix
     from mmcsim.sweep.runner import _task, run_point
 
-    study = study_from_dict({**SMALL, "study": {**SMALL["study"], "save_netcdf": True}})
-    prefix.PROCESS.clear()
+    study = study_from_dict({**SMALL, "study": {**SMALL["study"], "save_netcdf": True,
+                                                "metrics": list(METRIC_COLUMNS)}})
     for p in study.points()[:2]:  # Method 0 at V = 0 (trips) and V = 0.25 (survives)
         task = _task(p, study)
-        full = run_point(*task)  # the first of its group: its own prefix, full dataset
+        prefix.PROCESS.clear()
+        full = run_point(*task)  # a miss: its own prefix, the full dataset
+        hits = prefix.PROCESS.hits
         lean = run_point(*task[:5], False)
+        assert prefix.PROCESS.hits == hits + 1
         ds = xr.open_dataset(io.BytesIO(full.pop("netcdf")))
         assert set(METRIC_SIGNALS) < set(ds.data_vars)
         for row in (full, lean):
             row.pop("wall_s")
         assert repr(full) == repr(lean)
-    assert prefix.PROCESS.hits >= 2
-    rows = [run_point(*_task(p, study)[:5], False) for p in study.points()[:2]]
-    assert [r["outcome"] for r in rows] == ["trips", "survives"]
+    assert [full["outcome"], lean["outcome"]] == ["survives", "survives"]
+    assert run_point(*_task(study.points()[0], study)[:5], False)["outcome"] == "trips"

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import asdict
 from typing import Any, NamedTuple
@@ -60,6 +61,15 @@ def _copied(x: Any) -> Any:
     if isinstance(x, tuple) and hasattr(x, "_fields"):
         return type(x)(*(_copied(f) for f in x))
     return x
+
+
+def _nbytes(x: Any) -> int:
+    """Bytes of the arrays of nested named tuples."""
+    if isinstance(x, np.ndarray):
+        return x.nbytes
+    if isinstance(x, tuple):
+        return sum(_nbytes(f) for f in x)
+    return 0
 
 
 def copy_snapshot(s: Snapshot, frt: np.ndarray | None = None) -> Snapshot:
@@ -156,13 +166,26 @@ class PrefixCache:
     Parameters
     ----------
     size : int
-        Snapshots kept (a snapshot of the arm-averaged model holds its record rows: about
-        1 MB for 0.5 s at the 0.1 ms recording step).
+        Snapshots kept at most.
+    max_bytes : int
+        Memory the snapshots may hold together (the least recently used go first; one larger
+        snapshot is kept alone). A snapshot holds the record rows of its prefix, 928 bytes
+        each: 0.5 s is 0.46 MB at the maps' 1 ms recording step, 4.6 MB at 0.1 ms, 18.6 MB for
+        the paper's 2 s pre-fault time at 0.1 ms; the per-submodule arrays add about 0.2 MB at
+        N = 433. The default, 256 MB, is a sixteenth of the memory limit of one run
+        (:data:`mmcsim.io.budget.LIMITS`), per worker process.
+
+    Notes
+    -----
+    One cache may serve several threads (a Dask worker runs tasks in threads): lookups and
+    stores hold a lock; the snapshots themselves are never written after they are stored.
     """
 
-    def __init__(self, size: int = 16) -> None:
+    def __init__(self, size: int = 16, max_bytes: int = 256 * 2**20) -> None:
         self.size = size
+        self.max_bytes = max_bytes
         self._store: OrderedDict[str, tuple[Snapshot, Any]] = OrderedDict()
+        self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
 
@@ -179,13 +202,14 @@ class PrefixCache:
         Snapshot or None
             None if there is none (the run computes its prefix).
         """
-        entry = self._store.get(key)
-        if entry is None:
-            self.misses += 1
-            return None
-        self._store.move_to_end(key)
-        self.hits += 1
-        return entry[0]
+        with self._lock:
+            entry = self._store.get(key)
+            if entry is None:
+                self.misses += 1
+                return None
+            self._store.move_to_end(key)
+            self.hits += 1
+            return entry[0]
 
     def put(self, key: str, s: Snapshot, method: Any = None) -> None:
         """Store a snapshot (a private copy), dropping the least recently used.
@@ -199,14 +223,18 @@ class PrefixCache:
         method : ReferenceMethod, optional
             The run's method, held with the snapshot (its identity is part of the key).
         """
-        self._store[key] = (copy_snapshot(s), method)
-        self._store.move_to_end(key)
-        while len(self._store) > self.size:
-            self._store.popitem(last=False)
+        entry = (copy_snapshot(s), method)
+        with self._lock:
+            self._store[key] = entry
+            self._store.move_to_end(key)
+            while len(self._store) > 1 and (len(self._store) > self.size or sum(
+                    _nbytes(e[0]) for e in self._store.values()) > self.max_bytes):
+                self._store.popitem(last=False)
 
     def clear(self) -> None:
         """Drop every snapshot."""
-        self._store.clear()
+        with self._lock:
+            self._store.clear()
 
     def __len__(self) -> int:
         return len(self._store)
