@@ -12,7 +12,7 @@ from mmcsim.methods import resolve_method
 from mmcsim.methods.registry import _REGISTERED
 from mmcsim.results.metrics import run_metrics
 from mmcsim.results.outcomes import run_outcome
-from mmcsim.sim.prefix import PrefixCache, prefix_key, prefix_steps
+from mmcsim.sim.prefix import PrefixCache, prefix_key, prefix_steps, run_setup
 from mmcsim.studies.scenario import scenario_from_dict
 
 #: one group: Method 0 with a 1 pu arm current trip level, faults from 0.2 s to 0.45 s
@@ -150,14 +150,14 @@ def test_a_method_registered_again_under_its_name_does_not_share():
     table = sc.grid().voltage_table()
     frt = frt_table_array(sc.grid().frt_table())
     n0 = prefix_steps(sc.sim.dt, sc.sim.T_s, table)
-    assert prefix_key(sc.params, sc.op, sc.control, sc.sim, table, frt, 0) is None
+    assert prefix_key(run_setup(sc.params, sc.op, sc.control, sc.sim), table, frt, 0) is None
     keys, held = [], []  # held: as the cache holds its method (no reuse of an id)
     try:
         for m in (4, 2):
             held.append(replace(resolve_method(m), name="tests.prefix:method", builtin=None))
             cc = replace(sc.control, method=held[-1])
             assert cc.method == "tests.prefix:method"
-            keys.append(prefix_key(sc.params, sc.op, cc, sc.sim, table, frt, n0))
+            keys.append(prefix_key(run_setup(sc.params, sc.op, cc, sc.sim), table, frt, n0))
     finally:
         _REGISTERED.pop("tests.prefix:method", None)
     assert keys[0] != keys[1]

@@ -124,9 +124,8 @@ def prefix_steps(dt: float, T_s: float, table: np.ndarray) -> int:
     return max(periods, 0) * every
 
 
-def prefix_key(params, op, control, sim, table: np.ndarray, frt: np.ndarray,
-               n0: int) -> str | None:
-    """The text that two runs sharing a prefix of ``n0`` steps have in common.
+def run_setup(params, op, control, sim) -> dict:
+    """The settings of a run as plain data: what its result stores and its prefix key reads.
 
     Parameters
     ----------
@@ -134,6 +133,25 @@ def prefix_key(params, op, control, sim, table: np.ndarray, frt: np.ndarray,
         :class:`~mmcsim.plant.params.MMCParams`, :class:`~mmcsim.plant.params.OperatingPoint`,
         :class:`~mmcsim.control.controller.ControlConfig` and
         :class:`~mmcsim.sim.engine.SimConfig` of the run.
+
+    Returns
+    -------
+    dict
+        ``params``, ``op``, ``control``, ``sim``.
+    """
+    return {"params": params.to_dict(),
+            "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},
+            "control": asdict(control),
+            "sim": asdict(sim)}
+
+
+def prefix_key(setup: dict, table: np.ndarray, frt: np.ndarray, n0: int) -> str | None:
+    """The text that two runs sharing a prefix of ``n0`` steps have in common.
+
+    Parameters
+    ----------
+    setup : dict
+        :func:`run_setup` of the run.
     table, frt : ndarray
         Its grid voltage table and FRT current table.
     n0 : int
@@ -148,16 +166,13 @@ def prefix_key(params, op, control, sim, table: np.ndarray, frt: np.ndarray,
         return None
     from mmcsim.methods import resolve_method
 
-    cc = asdict(control)
     # the method object by identity: an import path can be registered again in a process
     # with another kernel (the cache holds the object, so its id is not reused meanwhile)
-    method = id(resolve_method(cc["method"]))
+    method = id(resolve_method(setup["control"]["method"]))
     # row 0 and the first change time: the schedule every step of the prefix sees
     grid = [table[0].tolist(), float(table[1, 0]), frt[0].tolist(),
             float(frt[1, 0]) if frt.shape[0] > 1 else None]
-    return json.dumps([params.to_dict(), [op.P, op.Q, complex(op.U_g).real,
-                       complex(op.U_g).imag], cc, method, asdict(sim), grid, n0],
-                      sort_keys=True, default=repr)
+    return json.dumps([setup, method, grid, n0], sort_keys=True, default=repr)
 
 
 class PrefixCache:
@@ -184,7 +199,7 @@ class PrefixCache:
     def __init__(self, size: int = 16, max_bytes: int = 256 * 2**20) -> None:
         self.size = size
         self.max_bytes = max_bytes
-        self._store: OrderedDict[str, tuple[Snapshot, Any]] = OrderedDict()
+        self._store: OrderedDict[str, tuple[Snapshot, Any, int]] = OrderedDict()
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
@@ -223,12 +238,13 @@ class PrefixCache:
         method : ReferenceMethod, optional
             The run's method, held with the snapshot (its identity is part of the key).
         """
-        entry = (copy_snapshot(s), method)
+        copy = copy_snapshot(s)
+        entry = (copy, method, _nbytes(copy))
         with self._lock:
             self._store[key] = entry
             self._store.move_to_end(key)
             while len(self._store) > 1 and (len(self._store) > self.size or sum(
-                    _nbytes(e[0]) for e in self._store.values()) > self.max_bytes):
+                    e[2] for e in self._store.values()) > self.max_bytes):
                 self._store.popitem(last=False)
 
     def clear(self) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
-from dataclasses import asdict, replace
+from dataclasses import replace
 from typing import Any
 
 from mmcsim._text import shown
@@ -17,7 +17,13 @@ from mmcsim.plant.steady import steady_state
 from mmcsim.results import Result
 from mmcsim.sim.dataset import to_dataset
 from mmcsim.sim.engine import SimConfig, run_engine, run_prefix
-from mmcsim.sim.prefix import PrefixCache, copy_snapshot, prefix_key, prefix_steps
+from mmcsim.sim.prefix import (
+    PrefixCache,
+    copy_snapshot,
+    prefix_key,
+    prefix_steps,
+    run_setup,
+)
 from mmcsim.sim.signals import check_signal_names
 
 
@@ -91,10 +97,11 @@ def simulate(
     grid = grid or GridSchedule((), u_base_phase=params.U_base)
     table = grid.voltage_table()
     frt = frt_table_array(grid.frt_table())
+    setup = run_setup(params, op, control, sim)
     key = None
     if prefix is not None and not record_submodules and progress is None:
         n0 = prefix_steps(sim.dt, sim.T_s, table)
-        key = prefix_key(params, op, control, sim, table, frt, n0)
+        key = prefix_key(setup, table, frt, n0)
     snap = None
     if key is not None:
         stored = prefix.get(key)
@@ -113,14 +120,7 @@ def simulate(
     out = run_engine(params, sim, table, ctrl, op=op, plant=plant,
                      raise_on_bound=raise_on_bound, progress=progress,
                      record_submodules=record_submodules, state=state)
-    resolved = {
-        "params": params.to_dict(),
-        "op": {"P": op.P, "Q": op.Q, "U_g": [complex(op.U_g).real, complex(op.U_g).imag]},
-        "control": asdict(control),
-        "sim": asdict(sim),
-        "grid": repr(grid),
-        **(config or {}),
-    }
+    resolved = {**setup, "grid": repr(grid), **(config or {})}
     return Result(to_dataset(out, params.N, resolved, attrs, signals))
 
 
