@@ -396,3 +396,26 @@ def test_zero_sequence_grid_voltage_isolated_vs_earthed():
     err = np.abs(i0 - i0_ref).max() / (math.sqrt(2.0) * abs(I0))
     print(f"earthed zero-sequence current error {err:.2e}")
     assert err < 0.02
+
+
+def test_steady_state_is_computed_once_per_argument_and_shared_read_only():
+    from mmcsim.plant import steady
+
+    p, op = MMCParams(), OperatingPoint(P=0.5, Q=0.0)
+    ss = steady.steady_state(p, op)
+    assert steady.steady_state(MMCParams(), OperatingPoint(P=0.5, Q=0.0)) is ss
+    fresh = steady._checked(p, op, 0.0)  # the computation itself, not stored
+    for name in ("i_arm0", "vsum0", "t_ripple", "E_ripple"):
+        a = getattr(ss, name)
+        assert not a.flags.writeable
+        np.testing.assert_array_equal(a, getattr(fresh, name))
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 1.0
+    # exact keys: arguments that compare equal but are not the same numbers are not merged
+    assert steady.steady_state(p, OperatingPoint(P=0.5, Q=-0.0)) is not ss
+    assert steady.steady_state(p, op, t0=1e-3) is not ss
+    # an infeasible point raises on every call (it is not stored)
+    bad = OperatingPoint(P=0.5, Q=0.0, U_g=0.05)
+    for _ in range(2):
+        with pytest.raises(ValueError, match="infeasible"):
+            steady.steady_state(MMCParams(N=433, C_SM=1e-6), bad)

@@ -106,6 +106,42 @@ def test_unknown_metric_and_table_named():
         study_from_dict({"axis": {"fault.V": [0.0]}})
 
 
+@pytest.mark.parametrize("base, axes", [
+    ({}, {"op.P": [0.5, 2.0, -0.0, 0.0, 1, 1.0], "control.T_s": [1e-4, 2e-4]}),
+    ({"control": {"T_s": 2e-4}}, {"control.T_s": [1e-4, 2e-4], "sim.dt": [2e-5, 3e-5]}),
+    ({}, {"sim.T_s": [1e-4, 5e-5], "control.T_s": [1e-4, 5e-5]}),
+    ({}, {"fault.kind": ["none", "sequence", "bollen"], "fault.t_start": [0.1, 0.35]}),
+    ({}, {"fault.V": [0.0, -0.1, 0.5, "x"], "control.method": [0, 6]}),
+    ({}, {"control.method": [6, 5], "params.neutral": ["earthed", "isolated"]}),
+    ({}, {"neg_ratio": [0.0, 0.5, -1], "pos_mag": [0.5, 0]}),
+    ({"fault": {"kind": "none"}}, {"fault.kind": ["none", "bollen", "sequence"]}),
+    ({"op": {"P": 0.0, "Q": 1.0}}, {"op.P": [-0.0, 0.0], "op.Q": [1, 1.0]}),
+])
+def test_points_parse_only_what_they_change(base, axes):
+    # a point is parsed from the fields it changes (changed_overrides); it must give the
+    # scenario, or the error, of parsing all its overrides against the study's base
+    from mmcsim.sweep.study import changed_overrides
+
+    bollen = {"sim": {"t_end": 0.3}, "fault": {"kind": "bollen", "sag_type": "C",
+                                               "t_start": 0.1, "t_clear": 0.2}}
+    st = study_from_dict({"base": {**bollen, **base}, "axes": axes}, allow_large=True)
+    base_plain = st.base.to_dict()
+    n_err = 0
+    for p in st.points():
+        if p.scenario is None and "axes" in p.overrides:  # the axis value itself is invalid
+            n_err += 1
+            continue
+        assert changed_overrides(p.overrides, base_plain) != p.overrides
+        try:
+            full = scenario_from_dict(p.overrides, st.base).to_dict()
+        except ValueError as exc:
+            n_err += 1
+            assert p.scenario is None and p.error == f"ValueError: {exc}"
+        else:
+            assert repr(p.scenario) == repr(full)
+    assert n_err < len(st.points())
+
+
 def test_derived_sequence_axes():
     st = study_from_dict({
         "study": {"name": "seq"},

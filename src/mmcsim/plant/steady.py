@@ -99,6 +99,7 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
     Returns
     -------
     SteadyState
+        Computed once per process for equal arguments and shared (its arrays are read-only).
 
     Raises
     ------
@@ -108,8 +109,29 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
         have to hold negative energy), e.g. at a very low ``op.U_g`` for the given power or a
         very large ``params.N`` for the given ``params.C_SM``.
     """
+    # params and op are frozen; a sweep asks for the same few steady states thousands of
+    # times (each run's check and its plant), so each is computed once per process. The key
+    # is the arguments' repr: exact for floats (-0.0 and 0.0, 1 and 1.0 stay apart), so a hit
+    # returns what the computation would. An infeasible point raises and is not stored.
+    key = repr((params, op, t0))
+    ss = _MEMO.get(key)
+    if ss is None:
+        ss = _checked(params, op, t0)
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.pop(next(iter(_MEMO)), None)
+        _MEMO[key] = ss
+    return ss
+
+
+_MEMO: dict[str, SteadyState] = {}
+_MEMO_SIZE = 64
+
+
+def _checked(params: MMCParams, op: OperatingPoint, t0: float) -> SteadyState:
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         ss = _steady_state(params, op, t0)
+    for x in (ss.i_arm0, ss.vsum0, ss.t_ripple, ss.E_ripple):
+        x.flags.writeable = False  # shared by every caller (see steady_state)
     if not all(np.all(np.isfinite(x)) for x in (ss.i_arm0, ss.vsum0, ss.E_ripple, ss.I_dc,
                                                  ss.A)):
         raise ValueError(f"operating point {_op_text(op)} is infeasible with these parameters: "

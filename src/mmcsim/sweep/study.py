@@ -193,6 +193,47 @@ def _complex(key: str, v: Any) -> complex:
     return z
 
 
+def changed_overrides(ov: dict, base: dict) -> dict:
+    """The part of a point's overrides that differs from its study's base.
+
+    ``scenario_from_dict(changed_overrides(ov, base), study.base)`` is the scenario of
+    ``scenario_from_dict(ov, study.base)`` and raises the same errors, with only the fields
+    the point changes parsed and checked (``base = study.base.to_dict()``, whose fields are
+    valid). A field counts as unchanged only if its value's ``repr`` is the base's (exact:
+    ``-0.0`` against ``0.0``, ``1`` against ``1.0`` count as changed). The two rules of
+    :func:`~mmcsim.studies.scenario.scenario_from_dict` that depend on which keys are given
+    see the same keys: a changed ``fault.kind`` keeps the whole ``fault`` table, and a changed
+    ``control.T_s`` keeps ``sim.T_s``.
+
+    Parameters
+    ----------
+    ov : dict
+        Overrides in ``scenario_from_dict`` format (as :meth:`Study.overrides` gives).
+    base : dict
+        The base scenario's ``to_dict()``.
+
+    Returns
+    -------
+    dict
+    """
+    out: dict[str, Any] = {}
+    for key, over in ov.items():
+        ref = base.get(key) if key in _SECTIONS else None
+        if not isinstance(over, dict) or not isinstance(ref, dict):
+            out[key] = over
+            continue
+        changed = {k: v for k, v in over.items()
+                   if k not in ref or not (v is ref[k] or repr(v) == repr(ref[k]))}
+        if changed:  # an unchanged table is left out (the base's own, already checked)
+            out[key] = changed
+    flt, ctl, sim = out.get("fault"), out.get("control"), ov.get("sim")
+    if isinstance(flt, dict) and "kind" in flt:
+        out["fault"] = ov["fault"]
+    if isinstance(ctl, dict) and "T_s" in ctl and isinstance(sim, dict) and "T_s" in sim:
+        out["sim"] = {**out.get("sim", {}), "T_s": sim["T_s"]}
+    return out
+
+
 @dataclass(frozen=True)
 class GridPoint:
     """One point of a study grid.
@@ -335,19 +376,21 @@ class Study:
         """Columns of the sweep table."""
         return (*ID_COLUMNS, *self.axes, *self.metrics, *OUTCOME_COLUMNS)
 
-    def overrides(self, values: dict) -> dict:
+    def overrides(self, values: dict, base: dict | None = None) -> dict:
         """Scenario overrides (``scenario_from_dict`` format) of one grid point.
 
         Parameters
         ----------
         values : dict
             Axis name -> value at the point.
+        base : dict, optional
+            ``self.base.to_dict()``, when the caller has it already (it is not changed).
 
         Returns
         -------
         dict
         """
-        base = self.base.to_dict()
+        base = base if base is not None else self.base.to_dict()
         d: dict[str, Any] = {sec: dict(base[sec]) for sec in _SECTIONS}
         d["name"] = self.name
         d["description"] = self.description or base["description"]
@@ -372,12 +415,12 @@ class Study:
                                      f"{sorted(TABLE_III)} or 6 numbers")
             d[sec][name] = v
         if any(k in DERIVED_AXES for k in values):
-            self._derived(d, values)
+            self._derived(d, values, base)
         return d
 
-    @staticmethod
-    def _derived(d: dict, values: dict) -> None:
-        fault = scenario_from_dict({sec: d[sec] for sec in _SECTIONS}).fault
+    def _derived(self, d: dict, values: dict, base: dict) -> None:
+        fault = scenario_from_dict(changed_overrides(
+            {sec: d[sec] for sec in _SECTIONS}, base), self.base).fault
         sag = fault.sag()
         up, un, u0 = sag.sequence_pu() if sag is not None else (1 + 0j, 0j, 0j)
         i_s = fault.i_s_pos if fault.kind == "sequence" else (
@@ -430,17 +473,18 @@ class Study:
         GridPoint
         """
         keys = list(self.axes)
+        base = self.base.to_dict()
         for i, combo in enumerate(itertools.product(*self.axes.values())):
             values = dict(zip(keys, combo, strict=True))
             try:
-                ov = self.overrides(values)
+                ov = self.overrides(values, base)
             except (ValueError, TypeError) as exc:
                 ov = {"name": self.name, "axes": values}
                 yield GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
                                 run_id_of(ov))
                 continue
             try:
-                sc = scenario_from_dict(ov, self.base).to_dict()
+                sc = scenario_from_dict(changed_overrides(ov, base), self.base).to_dict()
             except (ValueError, TypeError) as exc:
                 yield GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
                                 run_id_of(ov))
