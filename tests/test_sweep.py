@@ -652,10 +652,13 @@ def test_a_run_without_netcdf_builds_only_what_its_metrics_read():
         hits = prefix.PROCESS.hits
         lean = run_point(*task[:5], False)
         assert prefix.PROCESS.hits == hits + 1
+        # the worker is handed the parsed scenario; from its dictionary the row is the same
+        assert task[1] is p.resolved and p.resolved is not None
+        parsed = run_point(task[0], p.scenario, *task[2:5], False)
         ds = xr.open_dataset(io.BytesIO(full.pop("netcdf")))
         assert set(METRIC_SIGNALS) < set(ds.data_vars)
-        for row in (full, lean):
+        for row in (full, lean, parsed):
             row.pop("wall_s")
-        assert repr(full) == repr(lean)
+        assert repr(full) == repr(lean) == repr(parsed)
     assert [full["outcome"], lean["outcome"]] == ["survives", "survives"]
     assert run_point(*_task(study.points()[0], study)[:5], False)["outcome"] == "trips"

@@ -39,6 +39,7 @@ from mmcsim.io._atomic import write_bytes_atomic, write_text_atomic
 from mmcsim.results.metrics import FLAG_COLUMNS
 from mmcsim.results.needs import METRIC_SIGNALS
 from mmcsim.results.outcomes import ERROR, OUTCOMES, run_outcome
+from mmcsim.studies.scenario import Scenario
 from mmcsim.sweep.study import GridPoint, Study
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -79,7 +80,7 @@ def warm_up(model: str = "averaged") -> float:
     return time.perf_counter() - t0
 
 
-def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
+def run_point(run_id: str, scenario: Scenario | dict | None, overrides: dict, error: str,
               metrics: tuple, want_netcdf: bool) -> dict:
     """Run one grid point (executed on the worker; never raises).
 
@@ -87,8 +88,8 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     ----------
     run_id : str
         The run id (returned unchanged).
-    scenario : dict or None
-        Resolved scenario dictionary, or None if the point did not validate.
+    scenario : Scenario, dict or None
+        The resolved scenario (or its dictionary), or None if the point did not validate.
     overrides : dict
         The point's overrides (only used to re-raise the validation error on the worker).
     error : str
@@ -108,7 +109,10 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     from mmcsim.sim import prefix
     from mmcsim.studies.scenario import scenario_from_dict
 
-    model = (scenario or {}).get("sim", {}).get("model", "averaged")
+    if isinstance(scenario, Scenario):
+        model = scenario.sim.model
+    else:
+        model = (scenario or {}).get("sim", {}).get("model", "averaged")
     if model in ("averaged", "submodule"):
         warm_up(model)
     t0 = time.perf_counter()
@@ -116,7 +120,7 @@ def run_point(run_id: str, scenario: dict | None, overrides: dict, error: str,
     try:
         if scenario is None:
             raise ValueError(error or "invalid scenario")
-        sc = scenario_from_dict(scenario)
+        sc = scenario if isinstance(scenario, Scenario) else scenario_from_dict(scenario)
         # the run's budget was checked by run_sweep before dispatch, with the caller's
         # limits and allow_large (a second check here would ignore both)
         # a run whose dataset is not saved builds only what its metrics read
@@ -151,8 +155,8 @@ def _lost_run(task: tuple, exc: BaseException) -> dict:
 
 
 def _task(p: GridPoint, study: Study) -> tuple:
-    return (p.run_id, p.scenario, p.overrides, p.error, tuple(study.metrics),
-            bool(study.save_netcdf))
+    return (p.run_id, p.scenario if p.resolved is None else p.resolved, p.overrides, p.error,
+            tuple(study.metrics), bool(study.save_netcdf))
 
 
 # ----------------------------------------------------------------------------- backends

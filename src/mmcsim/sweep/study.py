@@ -254,6 +254,9 @@ class GridPoint:
     run_id : str
         Stable hash of ``scenario`` without its name and description (or of ``overrides``
         for an invalid point).
+    resolved : Scenario or None
+        The scenario object ``scenario`` is the dictionary of (None if it did not validate),
+        handed to the worker so that it need not parse the dictionary again.
     """
 
     index: int
@@ -262,6 +265,7 @@ class GridPoint:
     overrides: dict
     error: str
     run_id: str
+    resolved: Scenario | None = field(default=None, compare=False, repr=False)
 
 
 def run_id_of(d: dict) -> str:
@@ -484,13 +488,14 @@ class Study:
                                 run_id_of(ov))
                 continue
             try:
-                sc = scenario_from_dict(changed_overrides(ov, base), self.base).to_dict()
+                obj = scenario_from_dict(changed_overrides(ov, base), self.base)
+                sc = obj.to_dict()
             except (ValueError, TypeError) as exc:
                 yield GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
                                 run_id_of(ov))
                 continue
             physics = {k: v for k, v in sc.items() if k not in ("name", "description")}
-            yield GridPoint(i, values, sc, ov, "", run_id_of(physics))
+            yield GridPoint(i, values, sc, ov, "", run_id_of(physics), obj)
 
     def to_dict(self) -> dict:
         """Plain description (written as ``study.json`` next to the table)."""
