@@ -148,6 +148,28 @@ def test_no_balanced_state_with_the_methods_dof_at_ratio_1p5():
     assert r_all.feasible is True
 
 
+def test_zero_sequence_box():
+    # at |U-|/|U+| = 1.5, 30 deg only U_z or the second harmonic balance the converter
+    # (above): with U_z held in a box of zero it is the methods' set again (proven
+    # infeasible), with a box that contains the uncapped state the same state is found, and a
+    # state found within a box lies in it
+    sag = (0.5, 0.75 * np.exp(1j * np.radians(30)), I_FRT)
+    dof = ("I", "Idc", "U0", "Uz")
+    free = physical_bound(sag, dof=dof, margins=False)
+    assert free.feasible is True
+    uz = abs(free.state.U_z)
+    assert uz > 1e3
+    assert physical_bound(sag, dof=dof, margins=False, uz_box=0.0).feasible is False
+    wide = physical_bound(sag, dof=dof, margins=False, uz_box=10 * uz)
+    assert wide.feasible is True and abs(wide.state.U_z - free.state.U_z) < 1e-9 * uz
+    half = physical_bound(sag, dof=dof, margins=False, uz_box=0.5 * uz)
+    if half.feasible:
+        z = half.state.U_z
+        assert max(abs(z.real), abs(z.imag)) <= 0.5 * uz * (1 + 1e-9)
+    with pytest.raises(ValueError, match="uz_box"):
+        physical_bound(sag, dof=dof, margins=False, uz_box=-1.0)
+
+
 def test_certificate_check_rejects_a_wrong_certificate():
     fixed = [j for j in range(1, N_STATE) if j not in (1, 4, 5, 6, 7, 8, 9, 10)]
     inp = _inputs(1.5, 30.0)

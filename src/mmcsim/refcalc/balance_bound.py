@@ -164,7 +164,8 @@ class _Inner:
     respects all of them.
     """
 
-    def __init__(self, model: BalanceModel, free: list[int]) -> None:
+    def __init__(self, model: BalanceModel, free: list[int],
+                 uz_box: float | None = None) -> None:
         self.m = model
         self.free = np.array(free, dtype=int)
         idx = np.concatenate([[0], self.free])
@@ -173,7 +174,7 @@ class _Inner:
                        > 1e-12 * np.abs(model.PV).max()]
         n_rows = model.slacks(np.eye(N_STATE)[0]).size
         self.rms_rows = np.arange(n_rows - 6, n_rows)  # always in: they bound the currents
-        self.box = [(-b, b) for b in var_bounds(model)[self.free]]
+        self.box = [(-b, b) for b in var_bounds(model, uz_box)[self.free]]
         PLsum = np.sum(model.PL, axis=0)
         self.keep_sum = bool(np.abs(PLsum[np.ix_(idx, idx)]).max() > 1e-12 * np.abs(
             model.PL).max())
@@ -361,7 +362,7 @@ def _margin_inner(dim: int, dirs0: np.ndarray, support,
 def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, par: np.ndarray,
                   dof: tuple = DOF_ALL, margins: bool = True, outer_budget: int = 8,
                   refine: int = MAX_REFINE, starts: int = 3, seed: int = 0,
-                  feas_budget: int = 16) -> BalanceBound:
+                  feas_budget: int = 16, uz_box: float | None = None) -> BalanceBound:
     r"""Whether the six arm energies can be held balanced at an operating point, with margins.
 
     Parameters
@@ -394,6 +395,11 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     feas_budget : int
         Relaxations of the branch-and-bound that tries to prove that no balanced steady state
         exists (where the local solves found none and the first relaxation is feasible).
+    uz_box : float, optional
+        Hold Re U_z and Im U_z within this (V, RMS phasor): the bound of a controller whose
+        :math:`|U_z|` is capped. A cap ``c`` lies between the box ``c / sqrt(2)`` (inside the
+        disk: a state found there respects the cap) and the box ``c`` (around it: no state
+        there, none within the cap). None: the converter's own limits only.
 
     Returns
     -------
@@ -416,7 +422,10 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     free = sorted(j for d in dof for j in DOF_INDEX[d])
     fixed = [j for j in range(1, N_STATE) if j not in free]
     mi = BalanceModel(*vals, lim, N_THETA_INNER)
-    inner = _Inner(mi, free)
+    if uz_box is not None and not (uz_box >= 0 and math.isfinite(uz_box)):
+        raise ValueError(f"parameter 'uz_box' = {uz_box!r} is not allowed: must be a finite "
+                         "number >= 0 (V)")
+    inner = _Inner(mi, free, uz_box)
     info: dict = {"solves_inner": 0}
     rng = np.random.default_rng(seed)
     relax: Relaxation | None = None
@@ -424,7 +433,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     def get_relax() -> Relaxation:
         nonlocal relax
         if relax is None:
-            relax = Relaxation(BalanceModel(*vals, lim, N_THETA_OUTER), fixed)
+            relax = Relaxation(BalanceModel(*vals, lim, N_THETA_OUTER), fixed, uz_box)
         return relax
 
     # --- balanced steady state: inner, then outer

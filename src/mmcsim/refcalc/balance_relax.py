@@ -100,7 +100,7 @@ def lin(v: np.ndarray) -> np.ndarray:
     return svec(_sym(np.broadcast_to(_E0, v.shape), v))
 
 
-def var_bounds(model: BalanceModel) -> np.ndarray:
+def var_bounds(model: BalanceModel, uz_box: float | None = None) -> np.ndarray:
     r"""A-priori bounds :math:`|z_j| \le b_j` that every true state satisfies (scaled units).
 
     - :math:`|U_0| \le V_b`: the mean arm voltage :math:`V_b - R I_{dc} \mp U_0` of both arms
@@ -112,10 +112,15 @@ def var_bounds(model: BalanceModel) -> np.ndarray:
       is above it;
     - currents: the RMS rating (I_dc, J <= I_rms), and :math:`|I^k| \le I_{rms} + |I_s^k|/2`.
 
+    With ``uz_box`` the real and imaginary parts of :math:`U_z` are held within it as well (a
+    limit of the controller, not of the converter: :func:`balance_bound`'s ``uz_box``).
+
     Parameters
     ----------
     model : BalanceModel
         Gives the grid current and the scales.
+    uz_box : float, optional
+        Half-width (V, RMS) of the box on Re U_z and Im U_z; None: 3 V_b only.
 
     Returns
     -------
@@ -123,7 +128,7 @@ def var_bounds(model: BalanceModel) -> np.ndarray:
     """
     b = np.ones(N_STATE)
     b[1] = 1.0
-    b[2:4] = 3.0
+    b[2:4] = 3.0 if uz_box is None else min(3.0, uz_box / model.limits.V_b)
     b[4:8] = 1.0 + 0.5 * np.max(np.abs(model.Is)) / model.limits.I_b
     return b
 
@@ -137,13 +142,16 @@ class Relaxation:
         The sampled model (its instants are the relaxation's).
     fixed : list of int
         State entries held at zero (degrees of freedom not used).
+    uz_box : float, optional
+        Box on Re U_z and Im U_z (V, RMS; :func:`var_bounds`).
     """
 
-    def __init__(self, model: BalanceModel, fixed: list[int]) -> None:
+    def __init__(self, model: BalanceModel, fixed: list[int],
+                 uz_box: float | None = None) -> None:
         self.m = model
         self.fixed = list(fixed)
         self.free = [j for j in range(1, N_STATE) if j not in self.fixed]
-        b = var_bounds(model)
+        b = var_bounds(model, uz_box)
         self.box0 = (-b, b.copy())
         self.trace_bound = 1.0 + float(np.sum(b[1:] ** 2))
         self.solves = 0

@@ -1,0 +1,112 @@
+"""Where Method 6 drifts on the dense sequence map: does a balanced state exist within its U_z cap?
+
+    PYTHONPATH=src python scripts/method6_bound_cap.py --out RUNS [--jobs 2] [--csv FILE]
+
+Runs the dense sequence map with Method 6 (``preset_study("sequence", "dense")`` with
+``control.method = 6``; resumable in ``RUNS/seq_dense_m6``), takes every point where it keeps a
+sustained drift, and asks the physical bound (``mmcsim.studies.bound.physical_bound``) over
+Method 6's own degrees of freedom (``("I", "Idc", "U0", "Uz")``: no second-harmonic currents)
+whether a balanced steady state exists with ``|U_z|`` within Method 6's cap (``U_Z_CAP_FRAC``
+of ``U_ref``, from ``whole_params``). The cap is a disk; the bound takes a box on Re U_z and
+Im U_z (``uz_box``), so each distinct sag is solved twice:
+
+- box ``cap / sqrt(2)`` (inside the disk): a certified state there respects the cap
+  (``within_cap = feasible``);
+- box ``cap`` (around the disk): proven infeasible there, so no state within the cap
+  (``within_cap = infeasible``);
+- otherwise ``undecided``.
+
+Also without a cap (``uncapped``), for reference. Prints the counts per map point and writes one
+row per distinct sag to ``--csv`` (default ``docs/method6/seq_dense_cap_bound.csv``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import math
+from pathlib import Path
+
+DOF_M6 = ("I", "Idc", "U0", "Uz")
+
+
+def method6_study():
+    from mmcsim.sweep.study import preset_study, study_from_dict
+
+    d = preset_study("sequence", "dense").to_dict()
+    d["axes"] = {**d["axes"], "control.method": [6]}
+    info = {"study": {"name": "seq_dense_m6", "description": d.get("description", ""),
+                      "metrics": d["metrics"]}, "base": d["base"], "axes": d["axes"]}
+    return study_from_dict(info, allow_large=True)
+
+
+def cap_of(sc) -> float:
+    """Method 6's |U_z| cap (V, RMS) for a scenario's parameters and controller."""
+    from mmcsim.control.interface import method_params
+    from mmcsim.methods.whole import WHOLE_METHOD
+
+    return float(method_params(WHOLE_METHOD, sc.params, sc.op, sc.control)[-3])
+
+
+def one(key: str, sc_dict: dict) -> dict:
+    from mmcsim.studies.bound import physical_bound
+    from mmcsim.studies.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(sc_dict)
+    cap = cap_of(sc)
+    row = {"key": key, "cap_kV": cap / 1e3}
+    for name, box in (("inside", cap / math.sqrt(2.0)), ("around", cap), ("uncapped", None)):
+        b = physical_bound(sc, dof=DOF_M6, margins=False, uz_box=box)
+        row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
+        row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
+    row["within_cap"] = ("feasible" if row["inside"] == "feasible" else
+                         "infeasible" if row["around"] == "infeasible" else "undecided")
+    return row
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--csv", type=Path, default=Path("docs/method6/seq_dense_cap_bound.csv"))
+    a = p.parse_args()
+    from joblib import Parallel, delayed
+
+    from mmcsim.studies.scenario import scenario_from_dict
+    from mmcsim.sweep import load_results, run_sweep
+    from mmcsim.sweep.bound import sag_key
+
+    study = method6_study()
+    folder = a.out / study.name
+    run_sweep(study, folder, backend="joblib", n_jobs=a.jobs, resume=True, progress=False)
+    df = load_results(folder)
+    by_id = {pt.run_id: pt for pt in study.points()}
+    drifting = df[df["outcome"] == "drifts"]
+    keys: dict[str, dict] = {}
+    point_key = []
+    for rid in drifting["run_id"]:
+        sc_dict = by_id[rid].scenario
+        key, _ = sag_key(scenario_from_dict(sc_dict))
+        keys.setdefault(key, sc_dict)
+        point_key.append(key)
+    print(f"Method 6 on the dense map: {len(df)} runs, {len(drifting)} drift "
+          f"({len(keys)} distinct sags)", flush=True)
+    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, d) for k, d in keys.items())
+    by_key = {r["key"]: r for r in rows}
+    for name in ("within_cap", "uncapped"):
+        c = collections.Counter(by_key[k][name] for k in point_key)
+        print(f"- {name}: {dict(c)} (map points)")
+    a.csv.parent.mkdir(parents=True, exist_ok=True)
+    cols = list(rows[0])
+    with open(a.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in sorted(rows, key=lambda r: r["key"]):
+            w.writerow(r)
+    print(f"wrote {a.csv}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
