@@ -16,8 +16,15 @@ Im U_z (``uz_box``), so each distinct sag is solved twice:
   (``within_cap = infeasible``);
 - otherwise ``undecided``.
 
-Also without a cap (``uncapped``), for reference. Prints the counts per map point and writes one
-row per distinct sag to ``--csv`` (default ``docs/method6/seq_dense_cap_bound.csv``).
+Also without a cap (``uncapped``), for reference. Then each distinct sag is run once more with
+Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
+after inception to clearance): ``uz_mean_rel`` (mean ``|U_z|`` over the cap), ``uz_at_cap``,
+``u0_at_bound`` (time fractions), ``phase_at_limit`` (a phase's AC additive current at 98 % of
+its allowed ``I_max`` or more), ``delivered`` (mean fraction of the vertical request delivered),
+``bind_top`` / ``bind_bottom`` (time fractions at which a limited phase is bound by the arm
+voltage's top or bottom, ``refcalc.limiter.BIND_NAMES``) and ``drift_at_clear_rel``. Prints
+the counts per map point and writes one row per distinct sag to ``--csv`` (default
+``docs/method6/seq_dense_cap_bound.csv``).
 """
 
 from __future__ import annotations
@@ -65,6 +72,37 @@ def one(key: str, sc_dict: dict) -> dict:
     return row
 
 
+def limits_used(sc_dict: dict) -> dict:
+    """What limited a Method 6 run over the fault (see the module docstring)."""
+    import numpy as np
+
+    from mmcsim.refcalc.limiter import BIND_VOLT_BOT, BIND_VOLT_TOP
+    from mmcsim.refcalc.sequences import phase_phasor
+    from mmcsim.results.metrics import run_metrics
+    from mmcsim.studies.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(sc_dict)
+    ds = sc.run(allow_large=True).to_xarray()
+    t = ds.time.values
+    w = (t >= sc.fault.t_start + 0.1) & (t < sc.fault.t_clear)
+    cap = cap_of(sc)
+    uz = np.abs(ds["U_z_re"].values + 1j * ds["U_z_im"].values)[w]
+    u0 = np.abs(ds["U0dc"].values)[w]
+    u0_max = ds["U0dc_max"].values[w]
+    ip = ds["I_sum_pos_re"].values[w] + 1j * ds["I_sum_pos_im"].values[w]
+    i_n = ds["I_sum_neg_re"].values[w] + 1j * ds["I_sum_neg_im"].values[w]
+    ik = np.stack([np.abs(phase_phasor(ip, i_n, k)) for k in range(3)], axis=1)
+    at = ik >= 0.98 * ds["I_max"].values[w]
+    bind = ds["lim_bind"].values[w]
+    return {"uz_mean_rel": float(np.mean(uz) / cap), "uz_at_cap": float(np.mean(uz >= 0.98 * cap)),
+            "u0_at_bound": float(np.mean(u0 >= 0.98 * u0_max)),
+            "phase_at_limit": float(np.mean(at.any(axis=1))),
+            "delivered": float(np.mean(ds["lim_delivered"].values[w])),
+            "bind_top": float(np.mean((at & (bind == BIND_VOLT_TOP)).any(axis=1))),
+            "bind_bottom": float(np.mean((at & (bind == BIND_VOLT_BOT)).any(axis=1))),
+            "drift_at_clear_rel": float(run_metrics(ds)["drift_at_clear_rel"])}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, required=True)
@@ -93,10 +131,17 @@ def main() -> int:
     print(f"Method 6 on the dense map: {len(df)} runs, {len(drifting)} drift "
           f"({len(keys)} distinct sags)", flush=True)
     rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, d) for k, d in keys.items())
+    used = Parallel(n_jobs=a.jobs)(delayed(limits_used)(d) for d in keys.values())
+    for r, u in zip(rows, used, strict=True):
+        r.update(u)
     by_key = {r["key"]: r for r in rows}
     for name in ("within_cap", "uncapped"):
         c = collections.Counter(by_key[k][name] for k in point_key)
         print(f"- {name}: {dict(c)} (map points)")
+    for col in ("uz_mean_rel", "uz_at_cap", "u0_at_bound", "phase_at_limit", "delivered",
+                "bind_top", "bind_bottom"):
+        v = [r[col] for r in rows]
+        print(f"- {col}: {min(v):.3g} .. {max(v):.3g} over the {len(rows)} sags")
     a.csv.parent.mkdir(parents=True, exist_ok=True)
     cols = list(rows[0])
     with open(a.csv, "w", newline="") as f:
