@@ -19,8 +19,10 @@ Im U_z (``uz_box``), so each distinct sag is solved twice:
 Also without a cap (``uncapped``), for reference. Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
 after inception to clearance): ``uz_mean_rel`` (mean ``|U_z|`` over the cap), ``uz_at_cap``,
-``u0_at_bound`` (time fractions), ``phase_at_limit`` (a phase's AC additive current at 98 % of
-its allowed ``I_max`` or more), ``delivered`` (mean fraction of the vertical request delivered),
+``u0_bound_zero`` (U_diff^0DC's bound is zero: some arm has no voltage headroom), ``u0_at_bound``
+(a positive bound reached; time fractions), ``phase_at_limit`` (a phase's AC additive current
+at 98 % of its allowed ``I_max`` or more), ``imax_min_A`` (median over time of the smallest
+phase's ``I_max``), ``delivered`` (mean fraction of the vertical request delivered),
 ``bind_top`` / ``bind_bottom`` (time fractions at which a limited phase is bound by the arm
 voltage's top or bottom, ``refcalc.limiter.BIND_NAMES``) and ``drift_at_clear_rel``. Prints
 the counts per map point and writes one row per distinct sag to ``--csv`` (default
@@ -92,11 +94,14 @@ def limits_used(sc_dict: dict) -> dict:
     ip = ds["I_sum_pos_re"].values[w] + 1j * ds["I_sum_pos_im"].values[w]
     i_n = ds["I_sum_neg_re"].values[w] + 1j * ds["I_sum_neg_im"].values[w]
     ik = np.stack([np.abs(phase_phasor(ip, i_n, k)) for k in range(3)], axis=1)
-    at = ik >= 0.98 * ds["I_max"].values[w]
+    at = ik >= 0.98 * ds["I_max"].values[w] - 1e-9
     bind = ds["lim_bind"].values[w]
+    i_max = ds["I_max"].values[w]
     return {"uz_mean_rel": float(np.mean(uz) / cap), "uz_at_cap": float(np.mean(uz >= 0.98 * cap)),
-            "u0_at_bound": float(np.mean(u0 >= 0.98 * u0_max)),
+            "u0_bound_zero": float(np.mean(u0_max <= 0.0)),
+            "u0_at_bound": float(np.mean((u0_max > 0.0) & (u0 >= 0.98 * u0_max))),
             "phase_at_limit": float(np.mean(at.any(axis=1))),
+            "imax_min_A": float(np.median(np.min(i_max, axis=1))),
             "delivered": float(np.mean(ds["lim_delivered"].values[w])),
             "bind_top": float(np.mean((at & (bind == BIND_VOLT_TOP)).any(axis=1))),
             "bind_bottom": float(np.mean((at & (bind == BIND_VOLT_BOT)).any(axis=1))),
@@ -138,8 +143,8 @@ def main() -> int:
     for name in ("within_cap", "uncapped"):
         c = collections.Counter(by_key[k][name] for k in point_key)
         print(f"- {name}: {dict(c)} (map points)")
-    for col in ("uz_mean_rel", "uz_at_cap", "u0_at_bound", "phase_at_limit", "delivered",
-                "bind_top", "bind_bottom"):
+    for col in ("uz_mean_rel", "uz_at_cap", "u0_bound_zero", "u0_at_bound", "phase_at_limit",
+                "imax_min_A", "delivered", "bind_top", "bind_bottom"):
         v = [r[col] for r in rows]
         print(f"- {col}: {min(v):.3g} .. {max(v):.3g} over the {len(rows)} sags")
     a.csv.parent.mkdir(parents=True, exist_ok=True)
