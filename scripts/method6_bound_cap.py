@@ -18,15 +18,17 @@ Im U_z (``uz_box``), so each distinct sag is solved twice:
 
 Also without a cap (``uncapped``), for reference. Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
-after inception to clearance): ``uz_mean_rel`` (mean ``|U_z|`` over the cap), ``uz_at_cap``,
-``u0_bound_zero`` (U_diff^0DC's bound is zero: some arm has no voltage headroom), ``u0_at_bound``
-(a positive bound reached; time fractions), ``phase_at_limit`` (a phase's AC additive current
-at 98 % of its allowed ``I_max`` or more), ``imax_min_A`` (median over time of the smallest
-phase's ``I_max``), ``delivered`` (mean fraction of the vertical request delivered),
-``bind_top`` / ``bind_bottom`` (time fractions at which a limited phase is bound by the arm
-voltage's top or bottom, ``refcalc.limiter.BIND_NAMES``) and ``drift_at_clear_rel``. Prints
-the counts per map point and writes one row per distinct sag to ``--csv`` (default
-``docs/method6/seq_dense_cap_bound.csv``).
+after inception to clearance; time fractions unless stated): ``uz_mean_rel`` (mean ``|U_z|``
+over the cap), ``uz_at_cap``, ``u0_bound_zero`` (U_diff^0DC's bound is zero: some arm has no
+voltage headroom), ``u0_at_bound`` (a positive bound reached), ``no_current`` (some phase's
+allowed AC additive current ``I_max`` is at most 1 A), ``imax_min_max_A`` (the largest value
+over time of the smallest phase's ``I_max``, A), ``bind_top`` / ``bind_bottom`` (a phase
+allowed at most 1 A is bound by the arm voltage's top / bottom,
+``refcalc.limiter.BIND_NAMES``), ``delivered`` (mean fraction of the vertical request
+delivered) and ``drift_at_clear_rel``. Each row also has the sag (``u_pos``, ``u_neg``,
+``angle_deg``, canonical, ``mmcsim.sweep.bound.sag_key``) and the status of the bound over
+Methods 0-5's unknowns (``methods``). Prints the counts per map point and writes one row per
+distinct sag to ``--csv`` (default ``docs/method6/seq_dense_cap_bound.csv``).
 """
 
 from __future__ import annotations
@@ -58,13 +60,16 @@ def cap_of(sc) -> float:
     return float(method_params(WHOLE_METHOD, sc.params, sc.op, sc.control)[-3])
 
 
-def one(key: str, sc_dict: dict) -> dict:
+def one(key: str, nums: dict, sc_dict: dict) -> dict:
     from mmcsim.studies.bound import physical_bound
     from mmcsim.studies.scenario import scenario_from_dict
 
     sc = scenario_from_dict(sc_dict)
     cap = cap_of(sc)
-    row = {"key": key, "cap_kV": cap / 1e3}
+    row = {"key": key, "u_pos": nums["u_pos"], "u_neg": nums["u_neg"],
+           "angle_deg": nums["angle_deg"], "cap_kV": cap / 1e3}
+    b = physical_bound(sc, dof="methods", margins=False)
+    row["methods"] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
     for name, box in (("inside", cap / math.sqrt(2.0)), ("around", cap), ("uncapped", None)):
         b = physical_bound(sc, dof=DOF_M6, margins=False, uz_box=box)
         row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
@@ -79,7 +84,6 @@ def limits_used(sc_dict: dict) -> dict:
     import numpy as np
 
     from mmcsim.refcalc.limiter import BIND_VOLT_BOT, BIND_VOLT_TOP
-    from mmcsim.refcalc.sequences import phase_phasor
     from mmcsim.results.metrics import run_metrics
     from mmcsim.studies.scenario import scenario_from_dict
 
@@ -91,20 +95,17 @@ def limits_used(sc_dict: dict) -> dict:
     uz = np.abs(ds["U_z_re"].values + 1j * ds["U_z_im"].values)[w]
     u0 = np.abs(ds["U0dc"].values)[w]
     u0_max = ds["U0dc_max"].values[w]
-    ip = ds["I_sum_pos_re"].values[w] + 1j * ds["I_sum_pos_im"].values[w]
-    i_n = ds["I_sum_neg_re"].values[w] + 1j * ds["I_sum_neg_im"].values[w]
-    ik = np.stack([np.abs(phase_phasor(ip, i_n, k)) for k in range(3)], axis=1)
-    at = ik >= 0.98 * ds["I_max"].values[w] - 1e-9
-    bind = ds["lim_bind"].values[w]
     i_max = ds["I_max"].values[w]
+    shut = i_max <= 1.0  # a phase allowed at most 1 A
+    bind = ds["lim_bind"].values[w]
     return {"uz_mean_rel": float(np.mean(uz) / cap), "uz_at_cap": float(np.mean(uz >= 0.98 * cap)),
             "u0_bound_zero": float(np.mean(u0_max <= 0.0)),
             "u0_at_bound": float(np.mean((u0_max > 0.0) & (u0 >= 0.98 * u0_max))),
-            "phase_at_limit": float(np.mean(at.any(axis=1))),
-            "imax_min_A": float(np.median(np.min(i_max, axis=1))),
+            "no_current": float(np.mean(shut.any(axis=1))),
+            "imax_min_max_A": float(np.max(np.min(i_max, axis=1))),
+            "bind_top": float(np.mean((shut & (bind == BIND_VOLT_TOP)).any(axis=1))),
+            "bind_bottom": float(np.mean((shut & (bind == BIND_VOLT_BOT)).any(axis=1))),
             "delivered": float(np.mean(ds["lim_delivered"].values[w])),
-            "bind_top": float(np.mean((at & (bind == BIND_VOLT_TOP)).any(axis=1))),
-            "bind_bottom": float(np.mean((at & (bind == BIND_VOLT_BOT)).any(axis=1))),
             "drift_at_clear_rel": float(run_metrics(ds)["drift_at_clear_rel"])}
 
 
@@ -126,27 +127,28 @@ def main() -> int:
     df = load_results(folder)
     by_id = {pt.run_id: pt for pt in study.points()}
     drifting = df[df["outcome"] == "drifts"]
-    keys: dict[str, dict] = {}
+    keys: dict[str, tuple] = {}
     point_key = []
     for rid in drifting["run_id"]:
         sc_dict = by_id[rid].scenario
-        key, _ = sag_key(scenario_from_dict(sc_dict))
-        keys.setdefault(key, sc_dict)
+        key, nums = sag_key(scenario_from_dict(sc_dict))
+        keys.setdefault(key, (nums, sc_dict))
         point_key.append(key)
     print(f"Method 6 on the dense map: {len(df)} runs, {len(drifting)} drift "
           f"({len(keys)} distinct sags)", flush=True)
-    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, d) for k, d in keys.items())
-    used = Parallel(n_jobs=a.jobs)(delayed(limits_used)(d) for d in keys.values())
+    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, n, d) for k, (n, d) in keys.items())
+    used = Parallel(n_jobs=a.jobs)(delayed(limits_used)(d) for _, d in keys.values())
     for r, u in zip(rows, used, strict=True):
         r.update(u)
     by_key = {r["key"]: r for r in rows}
     for name in ("within_cap", "uncapped"):
         c = collections.Counter(by_key[k][name] for k in point_key)
         print(f"- {name}: {dict(c)} (map points)")
-    for col in ("uz_mean_rel", "uz_at_cap", "u0_bound_zero", "u0_at_bound", "phase_at_limit",
-                "imax_min_A", "delivered", "bind_top", "bind_bottom"):
-        v = [r[col] for r in rows]
-        print(f"- {col}: {min(v):.3g} .. {max(v):.3g} over the {len(rows)} sags")
+    for col in ("uz_mean_rel", "uz_at_cap", "u0_bound_zero", "u0_at_bound", "no_current",
+                "imax_min_max_A", "bind_top", "bind_bottom", "delivered"):
+        v = sorted(r[col] for r in rows)
+        print(f"- {col}: {v[0]:.3g} .. {v[-1]:.3g} (median {v[len(v) // 2]:.3g}) over the "
+              f"{len(rows)} sags")
     a.csv.parent.mkdir(parents=True, exist_ok=True)
     cols = list(rows[0])
     with open(a.csv, "w", newline="") as f:

@@ -419,3 +419,35 @@ def test_steady_state_is_computed_once_per_argument_and_shared_read_only():
     for _ in range(2):
         with pytest.raises(ValueError, match="infeasible"):
             steady.steady_state(MMCParams(N=433, C_SM=1e-6), bad)
+
+
+def test_steady_state_memo_under_threads(monkeypatch):
+    # a Dask worker runs tasks in threads: the memo stays consistent and within its size
+    import sys
+    import threading
+
+    from mmcsim.plant import steady
+
+    monkeypatch.setattr(steady, "_MEMO", {})
+    monkeypatch.setattr(steady, "_checked", lambda params, op, t0: (params, op, t0))
+    errors = []
+    ops = [OperatingPoint(P=0.001 * i, Q=0.0) for i in range(300)]
+
+    def work():
+        try:
+            for op in ops:
+                steady.steady_state(MMCParams(), op)
+        except Exception as exc:  # noqa: BLE001 - collected for the assertion below
+            errors.append(exc)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert not errors and len(steady._MEMO) <= steady._MEMO_SIZE

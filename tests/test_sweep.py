@@ -142,6 +142,27 @@ def test_points_parse_only_what_they_change(base, axes):
     assert n_err < len(st.points())
 
 
+@pytest.mark.parametrize("base", [
+    Scenario().with_(op={"U_g": 0.9}),  # a float where parsing gives a complex
+    Scenario().with_(params={"arm_z_dev": [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]}),  # a list
+    Scenario().with_(control={"vertical_control": 1}),  # refused by parsing: every point
+])
+def test_points_of_a_base_built_in_python(base):
+    from mmcsim.sweep.study import Study
+
+    st = Study("py", {"op.P": [0.5, 0.6], "neg_ratio": [0.2]}, base=base)
+    for p in st.points():
+        if "axes" in p.overrides:  # its derived axis did not resolve (the base's error)
+            assert p.scenario is None and "vertical_control" in p.error
+            continue
+        try:
+            full = scenario_from_dict(p.overrides, st.base)
+        except ValueError as exc:
+            assert p.scenario is None and p.error == f"ValueError: {exc}"
+        else:
+            assert repr(p.resolved) == repr(full) and p.scenario == full.to_dict()
+
+
 def test_derived_sequence_axes():
     st = study_from_dict({
         "study": {"name": "seq"},

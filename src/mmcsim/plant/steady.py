@@ -15,6 +15,7 @@ capacitor voltages at t = 0 are those of the ripple waveform around the nominal 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +100,8 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
     Returns
     -------
     SteadyState
-        Computed once per process for equal arguments and shared (its arrays are read-only).
+        Computed once per process for arguments of identical ``repr`` (the last 64) and
+        shared: its arrays are read-only.
 
     Raises
     ------
@@ -114,17 +116,20 @@ def steady_state(params: MMCParams, op: OperatingPoint, t0: float = 0.0) -> Stea
     # is the arguments' repr: exact for floats (-0.0 and 0.0, 1 and 1.0 stay apart), so a hit
     # returns what the computation would. An infeasible point raises and is not stored.
     key = repr((params, op, t0))
-    ss = _MEMO.get(key)
+    with _MEMO_LOCK:  # a Dask worker runs tasks in threads
+        ss = _MEMO.get(key)
     if ss is None:
         ss = _checked(params, op, t0)
-        if len(_MEMO) >= _MEMO_SIZE:
-            _MEMO.pop(next(iter(_MEMO)), None)
-        _MEMO[key] = ss
+        with _MEMO_LOCK:
+            if len(_MEMO) >= _MEMO_SIZE:
+                _MEMO.pop(next(iter(_MEMO)), None)  # the oldest entry
+            _MEMO[key] = ss
     return ss
 
 
 _MEMO: dict[str, SteadyState] = {}
 _MEMO_SIZE = 64
+_MEMO_LOCK = threading.Lock()
 
 
 def _checked(params: MMCParams, op: OperatingPoint, t0: float) -> SteadyState:

@@ -271,14 +271,20 @@ class _Inner:
         return self.full(res.x), 0.0
 
 
-def _certify(z: np.ndarray, ins: tuple, lim: ArmLimits, mode: str) -> tuple[bool, dict]:
-    """Independent fine-grid evaluation of a state: limits held and the required powers zero."""
+def _certify(z: np.ndarray, ins: tuple, lim: ArmLimits, mode: str,
+             uz_box: float | None = None) -> tuple[bool, dict]:
+    """Independent fine-grid evaluation of a state: limits held, the required powers zero.
+
+    With ``uz_box`` the state's U_z must also lie in the box.
+    """
     st = state_from_z(z, lim)
     wf = steady_state_waveforms(st, *ins, lim, N_VERIFY)
     tolP = CERT_TOL_P * lim.S_b
     ok = (wf["bottom_V"] >= -CERT_TOL_V and wf["top_V"] >= -CERT_TOL_V
           and wf["peak_A"] >= -CERT_TOL_A and wf["rms_A"] >= -CERT_TOL_A
           and wf["E_low_J"] >= -CERT_TOL_J and wf["E_high_J"] >= -CERT_TOL_J)
+    if uz_box is not None:
+        ok = ok and max(abs(st.U_z.real), abs(st.U_z.imag)) <= uz_box * (1.0 + 1e-9)
     if mode == "feas":
         ok = ok and np.max(np.abs(wf["P_v"])) <= tolP and np.max(np.abs(wf["P_leg"])) <= tolP
     elif mode == "v":
@@ -422,7 +428,8 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     free = sorted(j for d in dof for j in DOF_INDEX[d])
     fixed = [j for j in range(1, N_STATE) if j not in free]
     mi = BalanceModel(*vals, lim, N_THETA_INNER)
-    if uz_box is not None and not (uz_box >= 0 and math.isfinite(uz_box)):
+    if uz_box is not None and (isinstance(uz_box, bool) or not (
+            uz_box >= 0 and math.isfinite(uz_box))):
         raise ValueError(f"parameter 'uz_box' = {uz_box!r} is not allowed: must be a finite "
                          "number >= 0 (V)")
     inner = _Inner(mi, free, uz_box)
@@ -453,7 +460,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
                 continue
             g = float(mi.slacks(z).min())
             info["inner_min_slack"] = max(info.get("inner_min_slack", -math.inf), g)
-            ok, cert = _certify(z, vals, lim, "feas")
+            ok, cert = _certify(z, vals, lim, "feas", uz_box)
             if ok and (feasible is None or g > best_g):
                 feasible, state, slack, best, best_g = True, cert["state"], cert["slack"], z, g
             if feasible and g > 10 * INNER_TIGHTEN:
@@ -506,7 +513,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
                 info["solves_inner"] += 1
                 if z is None:
                     continue
-                ok, cert = _certify(z, vals, lim, mode)
+                ok, cert = _certify(z, vals, lim, mode, uz_box)
                 if ok:
                     cache[mode].append((d, z))
                     p = cert["P_v"] if mode == "v" else H_BASIS @ cert["P_leg"]

@@ -196,11 +196,12 @@ def _complex(key: str, v: Any) -> complex:
 def changed_overrides(ov: dict, base: dict) -> dict:
     """The part of a point's overrides that differs from its study's base.
 
-    ``scenario_from_dict(changed_overrides(ov, base), study.base)`` is the scenario of
+    ``scenario_from_dict(changed_overrides(ov, base), norm)`` is the scenario of
     ``scenario_from_dict(ov, study.base)`` and raises the same errors, with only the fields
-    the point changes parsed and checked (``base = study.base.to_dict()``, whose fields are
-    valid). A field counts as unchanged only if its value's ``repr`` is the base's (exact:
-    ``-0.0`` against ``0.0``, ``1`` against ``1.0`` count as changed). The two rules of
+    the point changes parsed and checked (``base = study.base.to_dict()``, ``norm`` the base
+    with its fields in parsed form, :func:`normalised_base`; :func:`parse_changed`). A field
+    counts as unchanged only if its value's ``repr`` is the base's (exact: ``-0.0`` against
+    ``0.0``, ``1`` against ``1.0`` count as changed). The two rules of
     :func:`~mmcsim.studies.scenario.scenario_from_dict` that depend on which keys are given
     see the same keys: a changed ``fault.kind`` keeps the whole ``fault`` table, and a changed
     ``control.T_s`` keeps ``sim.T_s``.
@@ -232,6 +233,63 @@ def changed_overrides(ov: dict, base: dict) -> dict:
     if isinstance(ctl, dict) and "T_s" in ctl and isinstance(sim, dict) and "T_s" in sim:
         out["sim"] = {**out.get("sim", {}), "T_s": sim["T_s"]}
     return out
+
+
+def normalised_base(scenario: Scenario, plain: dict) -> Scenario | None:
+    """``scenario`` with every field given as parsing its dictionary gives it, or None.
+
+    A base built in Python (``Scenario.with_``, a dataclass constructor) may hold values in
+    another form than :func:`~mmcsim.studies.scenario.scenario_from_dict` gives (a float for a
+    complex field, a list for a tuple); the fields a point leaves unchanged are taken from
+    this one. None if the base's own dictionary does not parse (then every point is parsed in
+    full and raises the base's error, as :func:`parse_changed` does).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The study's base.
+    plain : dict
+        ``scenario.to_dict()``.
+
+    Returns
+    -------
+    Scenario or None
+    """
+    try:
+        return scenario_from_dict(plain, scenario)
+    except (ValueError, TypeError):
+        return None
+
+
+def parse_changed(ov: dict, plain: dict, norm: Scenario | None, base: Scenario) -> Scenario:
+    """``scenario_from_dict(ov, base)``, parsing only what ``ov`` changes.
+
+    Parameters
+    ----------
+    ov : dict
+        A point's overrides.
+    plain, norm, base : dict, Scenario or None, Scenario
+        ``base.to_dict()``, :func:`normalised_base` of it, and the base itself.
+
+    Returns
+    -------
+    Scenario
+    """
+    if norm is None:
+        return scenario_from_dict(ov, base)
+    return scenario_from_dict(changed_overrides(ov, plain), norm)
+
+
+_DEFAULT_BASE: list = []
+
+
+def _default_base() -> tuple:
+    """The default scenario's dictionary, normalised form and itself (built once)."""
+    if not _DEFAULT_BASE:
+        sc = Scenario()
+        plain = sc.to_dict()
+        _DEFAULT_BASE.append((plain, normalised_base(sc, plain), sc))
+    return _DEFAULT_BASE[0]
 
 
 @dataclass(frozen=True)
@@ -380,21 +438,21 @@ class Study:
         """Columns of the sweep table."""
         return (*ID_COLUMNS, *self.axes, *self.metrics, *OUTCOME_COLUMNS)
 
-    def overrides(self, values: dict, base: dict | None = None) -> dict:
+    def overrides(self, values: dict) -> dict:
         """Scenario overrides (``scenario_from_dict`` format) of one grid point.
 
         Parameters
         ----------
         values : dict
             Axis name -> value at the point.
-        base : dict, optional
-            ``self.base.to_dict()``, when the caller has it already (it is not changed).
 
         Returns
         -------
         dict
         """
-        base = base if base is not None else self.base.to_dict()
+        return self._overrides(values, self.base.to_dict())
+
+    def _overrides(self, values: dict, base: dict) -> dict:
         d: dict[str, Any] = {sec: dict(base[sec]) for sec in _SECTIONS}
         d["name"] = self.name
         d["description"] = self.description or base["description"]
@@ -419,12 +477,12 @@ class Study:
                                      f"{sorted(TABLE_III)} or 6 numbers")
             d[sec][name] = v
         if any(k in DERIVED_AXES for k in values):
-            self._derived(d, values, base)
+            self._derived(d, values)
         return d
 
-    def _derived(self, d: dict, values: dict, base: dict) -> None:
-        fault = scenario_from_dict(changed_overrides(
-            {sec: d[sec] for sec in _SECTIONS}, base), self.base).fault
+    @staticmethod
+    def _derived(d: dict, values: dict) -> None:
+        fault = parse_changed({sec: d[sec] for sec in _SECTIONS}, *_default_base()).fault
         sag = fault.sag()
         up, un, u0 = sag.sequence_pu() if sag is not None else (1 + 0j, 0j, 0j)
         i_s = fault.i_s_pos if fault.kind == "sequence" else (
@@ -478,17 +536,18 @@ class Study:
         """
         keys = list(self.axes)
         base = self.base.to_dict()
+        norm = normalised_base(self.base, base)
         for i, combo in enumerate(itertools.product(*self.axes.values())):
             values = dict(zip(keys, combo, strict=True))
             try:
-                ov = self.overrides(values, base)
+                ov = self._overrides(values, base)
             except (ValueError, TypeError) as exc:
                 ov = {"name": self.name, "axes": values}
                 yield GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
                                 run_id_of(ov))
                 continue
             try:
-                obj = scenario_from_dict(changed_overrides(ov, base), self.base)
+                obj = parse_changed(ov, base, norm, self.base)
                 sc = obj.to_dict()
             except (ValueError, TypeError) as exc:
                 yield GridPoint(i, values, None, ov, f"{type(exc).__name__}: {exc}",
