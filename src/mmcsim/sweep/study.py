@@ -23,6 +23,7 @@ study finds its finished runs again. See ``docs/sweeps.md`` for the file format.
 from __future__ import annotations
 
 import cmath
+import functools
 import hashlib
 import itertools
 import json
@@ -280,16 +281,12 @@ def parse_changed(ov: dict, plain: dict, norm: Scenario | None, base: Scenario) 
     return scenario_from_dict(changed_overrides(ov, plain), norm)
 
 
-_DEFAULT_BASE: list = []
-
-
+@functools.lru_cache(maxsize=1)
 def _default_base() -> tuple:
     """The default scenario's dictionary, normalised form and itself (built once)."""
-    if not _DEFAULT_BASE:
-        sc = Scenario()
-        plain = sc.to_dict()
-        _DEFAULT_BASE.append((plain, normalised_base(sc, plain), sc))
-    return _DEFAULT_BASE[0]
+    sc = Scenario()
+    plain = sc.to_dict()
+    return plain, normalised_base(sc, plain), sc
 
 
 @dataclass(frozen=True)
