@@ -7,14 +7,9 @@ Runs the dense sequence map with Method 6 (``preset_study("sequence", "dense")``
 sustained drift, and asks the physical bound (``mmcsim.studies.bound.physical_bound``) over
 Method 6's own degrees of freedom (``("I", "Idc", "U0", "Uz")``: no second-harmonic currents)
 whether a balanced steady state exists with ``|U_z|`` within Method 6's cap (``U_Z_CAP_FRAC``
-of ``U_ref``, from ``whole_params``). The cap is a disk; the bound takes a box on Re U_z and
-Im U_z (``uz_box``), so each distinct sag is solved twice:
-
-- box ``cap / sqrt(2)`` (inside the disk): a certified state there respects the cap
-  (``within_cap = feasible``);
-- box ``cap`` (around the disk): proven infeasible there, so no state within the cap
-  (``within_cap = infeasible``);
-- otherwise ``undecided``.
+of ``U_ref``, from ``whole_params``; the bound's ``uz_cap``, a disk): ``within_cap`` is
+``feasible`` (a certified state within the cap), ``infeasible`` (proven: none within it) or
+``undecided``.
 
 Also without a cap (``uncapped``), for reference. Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
@@ -70,12 +65,10 @@ def one(key: str, nums: dict, sc_dict: dict) -> dict:
            "angle_deg": nums["angle_deg"], "cap_kV": cap / 1e3}
     b = physical_bound(sc, dof="methods", margins=False)
     row["methods"] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
-    for name, box in (("inside", cap / math.sqrt(2.0)), ("around", cap), ("uncapped", None)):
-        b = physical_bound(sc, dof=DOF_M6, margins=False, uz_box=box)
+    for name, c in (("within_cap", cap), ("uncapped", None)):
+        b = physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=c)
         row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
         row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
-    row["within_cap"] = ("feasible" if row["inside"] == "feasible" else
-                         "infeasible" if row["around"] == "infeasible" else "undecided")
     return row
 
 

@@ -148,26 +148,29 @@ def test_no_balanced_state_with_the_methods_dof_at_ratio_1p5():
     assert r_all.feasible is True
 
 
-def test_zero_sequence_box():
+def test_zero_sequence_cap():
     # at |U-|/|U+| = 1.5, 30 deg only U_z or the second harmonic balance the converter
-    # (above): with U_z held in a box of zero it is the methods' set again (proven
-    # infeasible), with a box that contains the uncapped state the same state is found, and a
-    # state found within a box lies in it
+    # (above): with |U_z| capped at zero it is the methods' set again (proven infeasible),
+    # with a cap above the uncapped state's |U_z| the same state is found, and a state found
+    # within a cap respects it (a disk, not the box around it)
     sag = (0.5, 0.75 * np.exp(1j * np.radians(30)), I_FRT)
     dof = ("I", "Idc", "U0", "Uz")
     free = physical_bound(sag, dof=dof, margins=False)
     assert free.feasible is True
     uz = abs(free.state.U_z)
     assert uz > 1e3
-    assert physical_bound(sag, dof=dof, margins=False, uz_box=0.0).feasible is False
-    wide = physical_bound(sag, dof=dof, margins=False, uz_box=10 * uz)
+    assert physical_bound(sag, dof=dof, margins=False, uz_cap=0.0).feasible is False
+    wide = physical_bound(sag, dof=dof, margins=False, uz_cap=10 * uz)
     assert wide.feasible is True and abs(wide.state.U_z - free.state.U_z) < 1e-9 * uz
-    half = physical_bound(sag, dof=dof, margins=False, uz_box=0.5 * uz)
-    if half.feasible:
-        z = half.state.U_z
-        assert max(abs(z.real), abs(z.imag)) <= 0.5 * uz * (1 + 1e-9)
-    with pytest.raises(ValueError, match="uz_box"):
-        physical_bound(sag, dof=dof, margins=False, uz_box=-1.0)
+    # a cap of 0.3 |U_z|: proven infeasible, though its box (half-width 0.3) holds points up to
+    # 0.42 |U_z| from the origin; 0.5 |U_z|: a certified state on the cap (a state of the box
+    # would lie outside the disk)
+    assert physical_bound(sag, dof=dof, margins=False, uz_cap=0.3 * uz).feasible is False
+    capped = physical_bound(sag, dof=dof, margins=False, uz_cap=0.5 * uz)
+    assert capped.feasible is True
+    assert abs(capped.state.U_z) <= 0.5 * uz * (1 + 1e-9)
+    with pytest.raises(ValueError, match="uz_cap"):
+        physical_bound(sag, dof=dof, margins=False, uz_cap=-1.0)
 
 
 def test_certificate_check_rejects_a_wrong_certificate():

@@ -45,6 +45,7 @@ from mmcsim.refcalc.balance_model import (
     DOF_ALL,
     DOF_INDEX,
     N_STATE,
+    Z_UZ,
     ArmLimits,
     BalanceModel,
     SteadyState,
@@ -165,19 +166,38 @@ class _Inner:
     """
 
     def __init__(self, model: BalanceModel, free: list[int],
-                 uz_box: float | None = None) -> None:
+                 uz_cap: float | None = None) -> None:
         self.m = model
         self.free = np.array(free, dtype=int)
+        # |U_z| <= cap (scaled), a little inside so that the certificate's check holds
+        self.disk = None
+        if uz_cap is not None and all(j in free for j in Z_UZ):
+            self.disk = ((uz_cap / model.limits.V_b) ** 2 * (1.0 - 1e-9),
+                         [int(np.flatnonzero(self.free == j)[0]) for j in Z_UZ])
         idx = np.concatenate([[0], self.free])
         # equality rows that the free entries cannot change are constants (zero here)
         self.keep_v = [k for k in range(3) if np.abs(model.PV[k][np.ix_(idx, idx)]).max()
                        > 1e-12 * np.abs(model.PV).max()]
         n_rows = model.slacks(np.eye(N_STATE)[0]).size
         self.rms_rows = np.arange(n_rows - 6, n_rows)  # always in: they bound the currents
-        self.box = [(-b, b) for b in var_bounds(model, uz_box)[self.free]]
+        self.box = [(-b, b) for b in var_bounds(model, uz_cap)[self.free]]
         PLsum = np.sum(model.PL, axis=0)
         self.keep_sum = bool(np.abs(PLsum[np.ix_(idx, idx)]).max() > 1e-12 * np.abs(
             model.PL).max())
+
+    def _disk_cons(self, n: int) -> list[dict]:
+        """The U_z cap as an SLSQP inequality on the first entries of a vector of length n."""
+        if self.disk is None:
+            return []
+        c2, (i, j) = self.disk
+
+        def jac(y):
+            g = np.zeros((1, n))
+            g[0, i], g[0, j] = -2.0 * y[i], -2.0 * y[j]
+            return g
+
+        return [{"type": "ineq", "fun": lambda y: np.array([c2 - y[i] ** 2 - y[j] ** 2]),
+                 "jac": jac}]
 
     def full(self, x: np.ndarray) -> np.ndarray:
         z = np.zeros(N_STATE)
@@ -235,7 +255,7 @@ class _Inner:
             cons = [{"type": "eq", "fun": lambda y: feq(y)[0], "jac": lambda y: feq(y)[1]},
                     {"type": "ineq", "fun": lambda y: fin(y)[0], "jac": lambda y: fin(y)[1]},
                     {"type": "ineq", "fun": lambda y: np.array([FEAS_CAP - y[-1]]),
-                     "jac": lambda y: -e_t[None]}]
+                     "jac": lambda y: -e_t[None]}] + self._disk_cons(nf + 1)
             res = minimize(lambda y: -y[-1], y0, jac=lambda y: -e_t, method="SLSQP",
                            bounds=self.box + [(None, None)], constraints=cons,
                            options={"maxiter": maxiter, "ftol": 1e-12})
@@ -260,6 +280,7 @@ class _Inner:
             return g - INNER_TIGHTEN, G[:, self.free]
 
         cons = [{"type": "ineq", "fun": lambda x: fin(x)[0], "jac": lambda x: fin(x)[1]}]
+        cons += self._disk_cons(nf)
         if len(Meq):
             cons.insert(0, {"type": "eq", "fun": lambda x: self._pw(Meq, x)[0],
                             "jac": lambda x: self._pw(Meq, x)[1]})
@@ -272,10 +293,10 @@ class _Inner:
 
 
 def _certify(z: np.ndarray, ins: tuple, lim: ArmLimits, mode: str,
-             uz_box: float | None = None) -> tuple[bool, dict]:
+             uz_cap: float | None = None) -> tuple[bool, dict]:
     """Independent fine-grid evaluation of a state: limits held, the required powers zero.
 
-    With ``uz_box`` the state's U_z must also lie in the box.
+    With ``uz_cap`` the state's |U_z| must also be within the cap.
     """
     st = state_from_z(z, lim)
     wf = steady_state_waveforms(st, *ins, lim, N_VERIFY)
@@ -283,8 +304,8 @@ def _certify(z: np.ndarray, ins: tuple, lim: ArmLimits, mode: str,
     ok = (wf["bottom_V"] >= -CERT_TOL_V and wf["top_V"] >= -CERT_TOL_V
           and wf["peak_A"] >= -CERT_TOL_A and wf["rms_A"] >= -CERT_TOL_A
           and wf["E_low_J"] >= -CERT_TOL_J and wf["E_high_J"] >= -CERT_TOL_J)
-    if uz_box is not None:
-        ok = ok and max(abs(st.U_z.real), abs(st.U_z.imag)) <= uz_box * (1.0 + 1e-9)
+    if uz_cap is not None:
+        ok = ok and abs(st.U_z) <= uz_cap * (1.0 + 1e-9)
     if mode == "feas":
         ok = ok and np.max(np.abs(wf["P_v"])) <= tolP and np.max(np.abs(wf["P_leg"])) <= tolP
     elif mode == "v":
@@ -368,7 +389,7 @@ def _margin_inner(dim: int, dirs0: np.ndarray, support,
 def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, par: np.ndarray,
                   dof: tuple = DOF_ALL, margins: bool = True, outer_budget: int = 8,
                   refine: int = MAX_REFINE, starts: int = 3, seed: int = 0,
-                  feas_budget: int = 16, uz_box: float | None = None) -> BalanceBound:
+                  feas_budget: int = 16, uz_cap: float | None = None) -> BalanceBound:
     r"""Whether the six arm energies can be held balanced at an operating point, with margins.
 
     Parameters
@@ -401,11 +422,10 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     feas_budget : int
         Relaxations of the branch-and-bound that tries to prove that no balanced steady state
         exists (where the local solves found none and the first relaxation is feasible).
-    uz_box : float, optional
-        Hold Re U_z and Im U_z within this (V, RMS phasor): the bound of a controller whose
-        :math:`|U_z|` is capped. A cap ``c`` lies between the box ``c / sqrt(2)`` (inside the
-        disk: a state found there respects the cap) and the box ``c`` (around it: no state
-        there, none within the cap). None: the converter's own limits only.
+    uz_cap : float, optional
+        Hold :math:`|U_z|` within this (V, RMS phasor): the bound of a controller whose
+        :math:`|U_z|` is capped (a disk, in the inner solves, the certificate and the
+        relaxation). None: the converter's own limits only.
 
     Returns
     -------
@@ -428,11 +448,11 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     free = sorted(j for d in dof for j in DOF_INDEX[d])
     fixed = [j for j in range(1, N_STATE) if j not in free]
     mi = BalanceModel(*vals, lim, N_THETA_INNER)
-    if uz_box is not None and (isinstance(uz_box, bool) or not (
-            uz_box >= 0 and math.isfinite(uz_box))):
-        raise ValueError(f"parameter 'uz_box' = {uz_box!r} is not allowed: must be a finite "
+    if uz_cap is not None and (isinstance(uz_cap, bool) or not (
+            uz_cap >= 0 and math.isfinite(uz_cap))):
+        raise ValueError(f"parameter 'uz_cap' = {uz_cap!r} is not allowed: must be a finite "
                          "number >= 0 (V)")
-    inner = _Inner(mi, free, uz_box)
+    inner = _Inner(mi, free, uz_cap)
     info: dict = {"solves_inner": 0}
     rng = np.random.default_rng(seed)
     relax: Relaxation | None = None
@@ -440,7 +460,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
     def get_relax() -> Relaxation:
         nonlocal relax
         if relax is None:
-            relax = Relaxation(BalanceModel(*vals, lim, N_THETA_OUTER), fixed, uz_box)
+            relax = Relaxation(BalanceModel(*vals, lim, N_THETA_OUTER), fixed, uz_cap)
         return relax
 
     # --- balanced steady state: inner, then outer
@@ -460,7 +480,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
                 continue
             g = float(mi.slacks(z).min())
             info["inner_min_slack"] = max(info.get("inner_min_slack", -math.inf), g)
-            ok, cert = _certify(z, vals, lim, "feas", uz_box)
+            ok, cert = _certify(z, vals, lim, "feas", uz_cap)
             if ok and (feasible is None or g > best_g):
                 feasible, state, slack, best, best_g = True, cert["state"], cert["slack"], z, g
             if feasible and g > 10 * INNER_TIGHTEN:
@@ -513,7 +533,7 @@ def balance_bound(Ud_p: complex, Ud_n: complex, Is_p: complex, Is_n: complex, pa
                 info["solves_inner"] += 1
                 if z is None:
                     continue
-                ok, cert = _certify(z, vals, lim, mode, uz_box)
+                ok, cert = _certify(z, vals, lim, mode, uz_cap)
                 if ok:
                     cache[mode].append((d, z))
                     p = cert["P_v"] if mode == "v" else H_BASIS @ cert["P_leg"]

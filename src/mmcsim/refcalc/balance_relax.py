@@ -100,7 +100,7 @@ def lin(v: np.ndarray) -> np.ndarray:
     return svec(_sym(np.broadcast_to(_E0, v.shape), v))
 
 
-def var_bounds(model: BalanceModel, uz_box: float | None = None) -> np.ndarray:
+def var_bounds(model: BalanceModel, uz_cap: float | None = None) -> np.ndarray:
     r"""A-priori bounds :math:`|z_j| \le b_j` that every true state satisfies (scaled units).
 
     - :math:`|U_0| \le V_b`: the mean arm voltage :math:`V_b - R I_{dc} \mp U_0` of both arms
@@ -112,15 +112,17 @@ def var_bounds(model: BalanceModel, uz_box: float | None = None) -> np.ndarray:
       is above it;
     - currents: the RMS rating (I_dc, J <= I_rms), and :math:`|I^k| \le I_{rms} + |I_s^k|/2`.
 
-    With ``uz_box`` the real and imaginary parts of :math:`U_z` are held within it as well (a
-    limit of the controller, not of the converter: :func:`balance_bound`'s ``uz_box``).
+    With ``uz_cap`` the real and imaginary parts of :math:`U_z` are held within it as well (the
+    box around the disk :math:`|U_z| \le` ``uz_cap``, a limit of the controller, not of the
+    converter: :func:`balance_bound`'s ``uz_cap``; the disk itself is a constraint of
+    :class:`Relaxation` and of the inner solves).
 
     Parameters
     ----------
     model : BalanceModel
         Gives the grid current and the scales.
-    uz_box : float, optional
-        Half-width (V, RMS) of the box on Re U_z and Im U_z; None: 3 V_b only.
+    uz_cap : float, optional
+        Cap (V, RMS) of :math:`|U_z|`; None: 3 V_b only.
 
     Returns
     -------
@@ -128,13 +130,13 @@ def var_bounds(model: BalanceModel, uz_box: float | None = None) -> np.ndarray:
     """
     b = np.ones(N_STATE)
     b[1] = 1.0
-    b[2:4] = 3.0 if uz_box is None else min(3.0, uz_box / model.limits.V_b)
+    b[2:4] = 3.0 if uz_cap is None else min(3.0, uz_cap / model.limits.V_b)
     b[4:8] = 1.0 + 0.5 * np.max(np.abs(model.Is)) / model.limits.I_b
     return b
 
 
 class Relaxation:
-    """The lifted relaxation of one operating point and degree-of-freedom set.
+    r"""The lifted relaxation of one operating point and degree-of-freedom set.
 
     Parameters
     ----------
@@ -142,16 +144,20 @@ class Relaxation:
         The sampled model (its instants are the relaxation's).
     fixed : list of int
         State entries held at zero (degrees of freedom not used).
-    uz_box : float, optional
-        Box on Re U_z and Im U_z (V, RMS; :func:`var_bounds`).
+    uz_cap : float, optional
+        Cap of :math:`|U_z|` (V, RMS): its box (:func:`var_bounds`) and the lifted disk
+        :math:`Z_{U_z^{re}U_z^{re}} + Z_{U_z^{im}U_z^{im}} \le` ``uz_cap``:math:`^2`, which every
+        true state satisfies and which, with :math:`Z \succeq 0`, implies the disk on the first
+        row.
     """
 
     def __init__(self, model: BalanceModel, fixed: list[int],
-                 uz_box: float | None = None) -> None:
+                 uz_cap: float | None = None) -> None:
         self.m = model
         self.fixed = list(fixed)
         self.free = [j for j in range(1, N_STATE) if j not in self.fixed]
-        b = var_bounds(model, uz_box)
+        b = var_bounds(model, uz_cap)
+        self.disk = None if uz_cap is None else (uz_cap / model.limits.V_b) ** 2
         self.box0 = (-b, b.copy())
         self.trace_bound = 1.0 + float(np.sum(b[1:] ** 2))
         self.solves = 0
@@ -255,8 +261,14 @@ class Relaxation:
         blocks = [G0, self._pairs(fb)]
         if legs_zero:
             blocks += [self._pairs(self._legs), self._pairs(self._legs, fb)]
+        rhs = [h0, np.zeros(sum(len(x) for x in blocks[1:]))]
+        if self.disk is not None:  # |U_z|^2 <= cap^2, lifted
+            M = np.zeros((N_STATE, N_STATE))
+            M[Z_UZ[0], Z_UZ[0]] = M[Z_UZ[1], Z_UZ[1]] = 1.0
+            blocks.append(svec(M)[None])
+            rhs.append(np.array([self.disk]))
         G = np.vstack(blocks)
-        h = np.concatenate([h0, np.zeros(G.shape[0] - G0.shape[0])])
+        h = np.concatenate(rhs)
         E = [svec(np.outer(_E0, _E0))]
         eb = [1.0]
         for j in self.fixed:
