@@ -1,6 +1,7 @@
 """Where Method 6 drifts on the dense sequence map: does a balanced state exist within its U_z cap?
 
     PYTHONPATH=src python scripts/method6_bound_cap.py --out RUNS [--jobs 2] [--csv FILE]
+        [--least-cap]
 
 Runs the dense sequence map with Method 6 (``preset_study("sequence", "dense")`` with
 ``control.method = 6``; resumable in ``RUNS/seq_dense_m6``), takes every point where it keeps a
@@ -11,7 +12,9 @@ of ``U_ref``, from ``whole_params``; the bound's ``uz_cap``, a disk): ``within_c
 ``feasible`` (a certified state within the cap), ``infeasible`` (proven: none within it) or
 ``undecided``.
 
-Also without a cap (``uncapped``), for reference. Then each distinct sag is run once more with
+Also without a cap (``uncapped``), for reference; with ``--least-cap``, for each sag balanced
+within the cap, ``least_cap_lo_kV`` and ``least_cap_hi_kV`` bracket the least cap that still
+has a balanced state (:func:`least_cap`). Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
 after inception to clearance; time fractions unless stated): ``uz_mean_rel`` (mean ``|U_z|``
 over the cap), ``uz_at_cap``, ``u0_bound_zero`` (U_diff^0DC's bound is zero: some arm has no
@@ -55,7 +58,7 @@ def cap_of(sc) -> float:
     return float(method_params(WHOLE_METHOD, sc.params, sc.op, sc.control)[-3])
 
 
-def one(key: str, nums: dict, sc_dict: dict) -> dict:
+def one(key: str, nums: dict, sc_dict: dict, least: bool = False) -> dict:
     from mmcsim.studies.bound import physical_bound
     from mmcsim.studies.scenario import scenario_from_dict
 
@@ -69,7 +72,31 @@ def one(key: str, nums: dict, sc_dict: dict) -> dict:
         b = physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=c)
         row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
         row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
+    if least and row["within_cap"] == "feasible":
+        lo, hi = least_cap(sc, cap)
+        row["least_cap_lo_kV"], row["least_cap_hi_kV"] = lo / 1e3, hi / 1e3
     return row
+
+
+def least_cap(sc, cap: float, halvings: int = 7) -> tuple[float, float]:
+    """Bracket (V) of the least |U_z| cap with a balanced state, for a sag feasible at ``cap``.
+
+    Bisection on ``uz_cap``: the upper end is a cap with a certified state, the lower end one
+    proven infeasible (0 when no smaller cap was proven; both 0 when U_z = 0 suffices); an
+    undecided cap ends the bisection.
+    """
+    from mmcsim.studies.bound import physical_bound
+
+    if physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=0.0).feasible:
+        return 0.0, 0.0
+    lo, hi = 0.0, cap
+    for _ in range(halvings):
+        mid = 0.5 * (lo + hi)
+        f = physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=mid).feasible
+        if f is None:
+            break
+        lo, hi = (lo, mid) if f else (mid, hi)
+    return lo, hi
 
 
 def limits_used(sc_dict: dict) -> dict:
@@ -107,6 +134,9 @@ def main() -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--csv", type=Path, default=Path("docs/method6/seq_dense_cap_bound.csv"))
+    p.add_argument("--least-cap", action="store_true",
+                   help="also bracket the least |U_z| cap with a balanced state (bisection, "
+                        "about 4 min)")
     a = p.parse_args()
     from joblib import Parallel, delayed
 
@@ -129,7 +159,8 @@ def main() -> int:
         point_key.append(key)
     print(f"Method 6 on the dense map: {len(df)} runs, {len(drifting)} drift "
           f"({len(keys)} distinct sags)", flush=True)
-    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, n, d) for k, (n, d) in keys.items())
+    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, n, d, a.least_cap)
+                                   for k, (n, d) in keys.items())
     used = Parallel(n_jobs=a.jobs)(delayed(limits_used)(d) for _, d in keys.values())
     for r, u in zip(rows, used, strict=True):
         r.update(u)
@@ -143,7 +174,7 @@ def main() -> int:
         print(f"- {col}: {v[0]:.3g} .. {v[-1]:.3g} (median {v[len(v) // 2]:.3g}) over the "
               f"{len(rows)} sags")
     a.csv.parent.mkdir(parents=True, exist_ok=True)
-    cols = list(rows[0])
+    cols = list(dict.fromkeys(c for r in rows for c in r))
     with open(a.csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
