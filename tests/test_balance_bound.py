@@ -171,6 +171,15 @@ def test_zero_sequence_cap():
     assert abs(capped.state.U_z) <= 0.5 * uz * (1 + 1e-9)
     with pytest.raises(ValueError, match="uz_cap"):
         physical_bound(sag, dof=dof, margins=False, uz_cap=-1.0)
+    # the certificate checks the disk itself: the uncapped state passes with a cap above its
+    # |U_z| and fails with one below it that its real and imaginary parts are both within
+    inp = _inputs(1.5, 30.0)
+    vals = (inp["Ud_p"], inp["Ud_n"], inp["Is_p"], inp["Is_n"])
+    z = z_from_state(free.state, LIM)
+    part = max(abs(free.state.U_z.real), abs(free.state.U_z.imag))
+    assert part < (1 - 1e-3) * uz
+    assert bb._certify(z, vals, LIM, "feas", uz_cap=1.01 * uz)[0]
+    assert not bb._certify(z, vals, LIM, "feas", uz_cap=0.5 * (part + uz))[0]
 
 
 def test_certificate_check_rejects_a_wrong_certificate():
