@@ -1,7 +1,7 @@
 """Where Method 6 drifts on the dense sequence map: does a balanced state exist within its U_z cap?
 
     PYTHONPATH=src python scripts/method6_bound_cap.py --out RUNS [--jobs 2] [--csv FILE]
-        [--least-cap]
+        [--least-cap] [--against M]
 
 Runs the dense sequence map with Method 6 (``preset_study("sequence", "dense")`` with
 ``control.method = 6``; resumable in ``RUNS/seq_dense_m6``), takes every point where it keeps a
@@ -14,7 +14,9 @@ of ``U_ref``, from ``whole_params``; the bound's ``uz_cap``, a disk): ``within_c
 
 Also without a cap (``uncapped``), for reference; with ``--least-cap``, for each sag balanced
 within the cap, ``least_cap_lo_kV`` and ``least_cap_hi_kV`` bracket the least cap that still
-has a balanced state (:func:`least_cap`). Then each distinct sag is run once more with
+has a balanced state (:func:`least_cap`); with ``--against M``, the bound status of the points
+where method ``M`` ends without sustained drift and Method 6 does not (:func:`against`).
+Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
 after inception to clearance; time fractions unless stated): ``uz_mean_rel`` (mean ``|U_z|``
 over the cap), ``uz_at_cap``, ``u0_bound_zero`` (U_diff^0DC's bound is zero: some arm has no
@@ -40,14 +42,37 @@ from pathlib import Path
 DOF_M6 = ("I", "Idc", "U0", "Uz")
 
 
-def method6_study():
+def method6_study(method=6):
+    """The dense sequence map with one method (Method 6 unless given)."""
     from mmcsim.sweep.study import preset_study, study_from_dict
 
     d = preset_study("sequence", "dense").to_dict()
-    d["axes"] = {**d["axes"], "control.method": [6]}
-    info = {"study": {"name": "seq_dense_m6", "description": d.get("description", ""),
+    d["axes"] = {**d["axes"], "control.method": [method]}
+    info = {"study": {"name": f"seq_dense_m{method}", "description": d.get("description", ""),
                       "metrics": d["metrics"]}, "base": d["base"], "axes": d["axes"]}
     return study_from_dict(info, allow_large=True)
+
+
+def against(method, out: Path, jobs: int, m6: dict, by_key: dict) -> collections.Counter:
+    """Bound status of the map points where ``method`` ends clean and Method 6 does not.
+
+    ``m6``: Method 6's outcome by run order; ``by_key``: the rows of the drifting sags.
+    """
+    from mmcsim.studies.scenario import scenario_from_dict
+    from mmcsim.sweep import load_results, run_sweep
+    from mmcsim.sweep.bound import sag_key
+
+    study = method6_study(method)
+    folder = out / study.name
+    run_sweep(study, folder, backend="joblib", n_jobs=jobs, resume=True, progress=False)
+    outcome = load_results(folder).drop_duplicates("run_id").set_index("run_id")["outcome"]
+    c: collections.Counter = collections.Counter()
+    for i, pt in enumerate(study.points()):
+        if outcome[pt.run_id] == "survives" and m6[i] != "survives":
+            key, _ = sag_key(scenario_from_dict(pt.scenario))
+            r = by_key[key]
+            c[(r["methods"], r["within_cap"])] += 1
+    return c
 
 
 def cap_of(sc) -> float:
@@ -134,6 +159,10 @@ def main() -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--csv", type=Path, default=Path("docs/method6/seq_dense_cap_bound.csv"))
+    p.add_argument("--against", type=int, default=None, metavar="M",
+                   help="also run the map with method M and give the bound status (Methods "
+                        "0-5's unknowns, Method 6's within its cap) of the points where M "
+                        "ends clean and Method 6 does not")
     p.add_argument("--least-cap", action="store_true",
                    help="also bracket the least |U_z| cap with a balanced state (bisection, "
                         "about 4 min)")
@@ -165,6 +194,12 @@ def main() -> int:
     for r, u in zip(rows, used, strict=True):
         r.update(u)
     by_key = {r["key"]: r for r in rows}
+    if a.against is not None:
+        out6 = df.drop_duplicates("run_id").set_index("run_id")["outcome"]
+        m6 = [out6[pt.run_id] for pt in study.points()]
+        c = against(a.against, a.out, a.jobs, m6, by_key)
+        print(f"- Method {a.against} clean, Method 6 not: {sum(c.values())} points; "
+              f"(methods' unknowns, within Method 6's cap): {dict(c)}")
     for name in ("within_cap", "uncapped"):
         c = collections.Counter(by_key[k][name] for k in point_key)
         print(f"- {name}: {dict(c)} (map points)")
