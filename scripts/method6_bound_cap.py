@@ -14,7 +14,9 @@ of ``U_ref``, from ``whole_params``; the bound's ``uz_cap``, a disk): ``within_c
 
 Also without a cap (``uncapped``), for reference; with ``--least-cap``, for each sag balanced
 within the cap, ``least_cap_lo_kV`` and ``least_cap_hi_kV`` bracket the least cap that still
-has a balanced state (:func:`least_cap`); with ``--against M``, the bound status of the points
+has a balanced state (:func:`least_cap`); ``cap_I_min_pu``, ``cap_I_max_pu`` and ``cap_U0_kV``
+say how the state found within the cap uses the currents and U_diff^0DC (:func:`state_use`);
+with ``--against M``, the bound status of the points
 where method ``M`` ends without sustained drift and Method 6 does not (:func:`against`).
 Then each distinct sag is run once more with
 Method 6 and its full record, and the columns say what limited it over the fault (from 0.1 s
@@ -97,10 +99,25 @@ def one(key: str, nums: dict, sc_dict: dict, least: bool = False) -> dict:
         b = physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=c)
         row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
         row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
+        if name == "within_cap":
+            row.update(state_use(b.state, sc.params.I_base))
     if least and row["within_cap"] == "feasible":
         lo, hi = least_cap(sc, cap)
         row["least_cap_lo_kV"], row["least_cap_hi_kV"] = lo / 1e3, hi / 1e3
     return row
+
+
+def state_use(state, I_base: float) -> dict:
+    """How a certified state within the cap uses its unknowns (NaN without a state).
+
+    The smallest and largest phase AC additive current (pu of I_base) and |U_diff^0DC| (kV).
+    """
+    from mmcsim.refcalc.sequences import phase_phasor
+
+    if state is None:
+        return {"cap_I_min_pu": math.nan, "cap_I_max_pu": math.nan, "cap_U0_kV": math.nan}
+    i = [abs(phase_phasor(state.I_pos, state.I_neg, k)) / I_base for k in range(3)]
+    return {"cap_I_min_pu": min(i), "cap_I_max_pu": max(i), "cap_U0_kV": abs(state.U0) / 1e3}
 
 
 def least_cap(sc, cap: float, halvings: int = 7) -> tuple[float, float]:
