@@ -1,7 +1,7 @@
 """Where Method 6 drifts on the dense sequence map: does a balanced state exist within its U_z cap?
 
     PYTHONPATH=src python scripts/method6_bound_cap.py --out RUNS [--jobs 2] [--csv FILE]
-        [--least-cap] [--against M]
+        [--least-cap] [--margins] [--against M]
 
 Runs the dense sequence map with Method 6 (``preset_study("sequence", "dense")`` with
 ``control.method = 6``; resumable in ``RUNS/seq_dense_m6``), takes every point where it keeps a
@@ -16,6 +16,8 @@ Also without a cap (``uncapped``), for reference; with ``--least-cap``, for each
 within the cap, ``least_cap_lo_kV`` and ``least_cap_hi_kV`` bracket the least cap that still
 has a balanced state (:func:`least_cap`); ``cap_I_min_pu``, ``cap_I_max_pu`` and ``cap_U0_kV``
 say how the state found within the cap uses the currents and U_diff^0DC (:func:`state_use`);
+with ``--margins``, ``cap_status`` and ``cap_margin_v_MW`` are the bound's status and inner
+vertical margin (MW) within the cap (``physical_bound(..., margins=True)``);
 with ``--against M``, the bound status of the points
 where method ``M`` ends without sustained drift and Method 6 does not (:func:`against`).
 Then each distinct sag is run once more with
@@ -85,7 +87,8 @@ def cap_of(sc) -> float:
     return float(method_params(WHOLE_METHOD, sc.params, sc.op, sc.control)[-3])
 
 
-def one(key: str, nums: dict, sc_dict: dict, least: bool = False) -> dict:
+def one(key: str, nums: dict, sc_dict: dict, least: bool = False,
+        margins: bool = False) -> dict:
     from mmcsim.studies.bound import physical_bound
     from mmcsim.studies.scenario import scenario_from_dict
 
@@ -101,6 +104,10 @@ def one(key: str, nums: dict, sc_dict: dict, least: bool = False) -> dict:
         row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
         if name == "within_cap":
             row.update(state_use(b.state, sc.params.I_base))
+    if margins and row["within_cap"] == "feasible":
+        b = physical_bound(sc, dof=DOF_M6, margins=True, uz_cap=cap)
+        row["cap_status"] = b.status
+        row["cap_margin_v_MW"] = b.margin_v[0] / 1e6
     if least and row["within_cap"] == "feasible":
         lo, hi = least_cap(sc, cap)
         row["least_cap_lo_kV"], row["least_cap_hi_kV"] = lo / 1e3, hi / 1e3
@@ -180,6 +187,9 @@ def main() -> int:
                    help="also run the map with method M and give the bound status (Methods "
                         "0-5's unknowns, Method 6's within its cap) of the points where M "
                         "ends clean and Method 6 does not")
+    p.add_argument("--margins", action="store_true",
+                   help="also the bound's status and vertical margin within the cap (about "
+                        "5 min)")
     p.add_argument("--least-cap", action="store_true",
                    help="also bracket the least |U_z| cap with a balanced state (bisection, "
                         "about 4 min)")
@@ -205,7 +215,7 @@ def main() -> int:
         point_key.append(key)
     print(f"Method 6 on the dense map: {len(df)} runs, {len(drifting)} drift "
           f"({len(keys)} distinct sags)", flush=True)
-    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, n, d, a.least_cap)
+    rows = Parallel(n_jobs=a.jobs)(delayed(one)(k, n, d, a.least_cap, a.margins)
                                    for k, (n, d) in keys.items())
     used = Parallel(n_jobs=a.jobs)(delayed(limits_used)(d) for _, d in keys.values())
     for r, u in zip(rows, used, strict=True):
