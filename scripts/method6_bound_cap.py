@@ -46,7 +46,7 @@ from pathlib import Path
 DOF_M6 = ("I", "Idc", "U0", "Uz")
 
 
-def method6_study(method=6):
+def dense_map_study(method=6):
     """The dense sequence map with one method (Method 6 unless given)."""
     from mmcsim.sweep.study import preset_study, study_from_dict
 
@@ -57,7 +57,7 @@ def method6_study(method=6):
     return study_from_dict(info, allow_large=True)
 
 
-def against(method, out: Path, jobs: int, m6: dict, by_key: dict) -> collections.Counter:
+def against(method, out: Path, jobs: int, m6: list, by_key: dict) -> collections.Counter:
     """Bound status of the map points where ``method`` ends clean and Method 6 does not.
 
     ``m6``: Method 6's outcome by run order; ``by_key``: the rows of the drifting sags.
@@ -66,7 +66,7 @@ def against(method, out: Path, jobs: int, m6: dict, by_key: dict) -> collections
     from mmcsim.sweep import load_results, run_sweep
     from mmcsim.sweep.bound import sag_key
 
-    study = method6_study(method)
+    study = dense_map_study(method)
     folder = out / study.name
     run_sweep(study, folder, backend="joblib", n_jobs=jobs, resume=True, progress=False)
     outcome = load_results(folder).drop_duplicates("run_id").set_index("run_id")["outcome"]
@@ -99,15 +99,15 @@ def one(key: str, nums: dict, sc_dict: dict, least: bool = False,
     b = physical_bound(sc, dof="methods", margins=False)
     row["methods"] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
     for name, c in (("within_cap", cap), ("uncapped", None)):
-        b = physical_bound(sc, dof=DOF_M6, margins=False, uz_cap=c)
+        # the margins (within the cap only) come after the same feasibility solve
+        b = physical_bound(sc, dof=DOF_M6, margins=margins and c is not None, uz_cap=c)
         row[name] = {True: "feasible", False: "infeasible", None: "undecided"}[b.feasible]
         row[f"{name}_Uz_kV"] = abs(b.state.U_z) / 1e3 if b.state is not None else math.nan
         if name == "within_cap":
             row.update(state_use(b.state, sc.params.I_base))
-    if margins and row["within_cap"] == "feasible":
-        b = physical_bound(sc, dof=DOF_M6, margins=True, uz_cap=cap)
-        row["cap_status"] = b.status
-        row["cap_margin_v_MW"] = b.margin_v[0] / 1e6
+            if margins and b.feasible:
+                row["cap_status"] = b.status
+                row["cap_margin_v_MW"] = b.margin_v[0] / 1e6
     if least and row["within_cap"] == "feasible":
         lo, hi = least_cap(sc, cap)
         row["least_cap_lo_kV"], row["least_cap_hi_kV"] = lo / 1e3, hi / 1e3
@@ -200,7 +200,7 @@ def main() -> int:
     from mmcsim.sweep import load_results, run_sweep
     from mmcsim.sweep.bound import sag_key
 
-    study = method6_study()
+    study = dense_map_study()
     folder = a.out / study.name
     run_sweep(study, folder, backend="joblib", n_jobs=a.jobs, resume=True, progress=False)
     df = load_results(folder)
