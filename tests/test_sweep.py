@@ -490,16 +490,16 @@ def test_kill_and_resume(reference, tmp_path):
 # ----------------------------------------------------------------------------- failures
 def test_failing_runs_recorded_and_sweep_continues(tmp_path, monkeypatch):
     calls = []
-    orig = Scenario.run
+    orig = Scenario.simulate_kwargs
 
-    def run(self, *a, **k):
+    def simulate_kwargs(self, *a, **k):  # what a sweep's worker calls for each run
         if self.name == "fail":  # not the worker's warm-up run
             calls.append(self.op.P)
         if self.op.P == 0.7:
             raise FloatingPointError("simulated blow-up in the engine")
         return orig(self, *a, **k)
 
-    monkeypatch.setattr(Scenario, "run", run)
+    monkeypatch.setattr(Scenario, "simulate_kwargs", simulate_kwargs)
     st = study_from_dict({
         "study": {"name": "fail", "metrics": ["status", "tripped"]},
         "base": SMALL["base"],

@@ -245,6 +245,44 @@ def run_engine(
         if int(lsr["code"]) != 0 or int(lsr["step"]) >= n_steps:
             break
     wall = time.perf_counter() - t0
+    return run_output(params, cfg, op, plant, ctrl, lsr, rec, wall, attrs, raise_on_bound,
+                      record_submodules)
+
+
+def run_output(params: MMCParams, cfg: SimConfig, op: OperatingPoint, plant: Plant,
+               ctrl: Controller, lsr: np.void, rec: np.ndarray, wall: float,
+               attrs: dict | None, raise_on_bound: bool,
+               record_submodules: bool = False) -> RunOutput:
+    """The :class:`RunOutput` of a run whose loop has ended.
+
+    Used by :func:`run_engine` and :func:`mmcsim.sim.batch.run_batch`.
+
+    Parameters
+    ----------
+    params, cfg, op, plant, ctrl
+        As for :func:`run_engine`, after the loop.
+    lsr : numpy.void
+        The run's :data:`~mmcsim.sim.kernel.LOOP_STATE` record.
+    rec : ndarray
+        Its record array.
+    wall : float
+        Wall time of its loop in s.
+    attrs : dict or None
+        Extra attributes.
+    raise_on_bound, record_submodules : bool
+        As for :func:`run_engine`.
+
+    Returns
+    -------
+    RunOutput
+
+    Raises
+    ------
+    SimulationError
+        The state left its bounds and ``raise_on_bound`` is set.
+    MethodFailure
+        The reference method returned a non-finite output.
+    """
     code = int(lsr["code"])
     pst = plant.st[0]
     last = np.concatenate(([float(lsr["t_stop"])], pst["i_arm"], pst["v_sum"]))

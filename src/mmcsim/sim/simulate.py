@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Collection, Mapping
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
 
 from mmcsim._text import shown
 from mmcsim.control.controller import ControlConfig, frt_table_array
@@ -83,6 +85,47 @@ def simulate(
     Result
         The recorded signals (:mod:`mmcsim.io.dataset` describes the format).
     """
+    start = prepare_run(params, op, control, sim, grid, attrs, config, raise_on_bound,
+                        progress, record_submodules, prefix, signals)
+    out = run_engine(start.params, start.sim, start.table, start.ctrl, op=start.op,
+                     plant=start.plant, raise_on_bound=raise_on_bound, progress=progress,
+                     record_submodules=record_submodules, state=start.state)
+    return finish_run(start, out)
+
+
+class RunStart(NamedTuple):
+    """A run set up to enter the loop (:func:`prepare_run`).
+
+    Its settings, its start state and what its result needs (the arguments of
+    :func:`simulate`, resolved).
+    """
+
+    params: MMCParams
+    op: OperatingPoint
+    sim: SimConfig
+    table: np.ndarray
+    ctrl: Any
+    plant: Any
+    state: tuple | None
+    resolved: dict
+    attrs: Mapping[str, Any] | None
+    signals: Collection[str] | None
+    raise_on_bound: bool
+
+
+def prepare_run(params=None, op=None, control=None, sim=None, grid=None, attrs=None,
+                config=None, raise_on_bound=True, progress=None, record_submodules=False,
+                prefix=None, signals=None) -> RunStart:
+    """Check the arguments of :func:`simulate` and build the run's start state.
+
+    The start is step 0 (the steady state of the operating point), or the stored state at
+    the end of the shared prefix when ``prefix`` holds it (the first run of a group runs the
+    prefix and stores it). Parameters as for :func:`simulate`.
+
+    Returns
+    -------
+    RunStart
+    """
     params = params or MMCParams()
     op = op or OperatingPoint()
     control = control or ControlConfig()
@@ -117,11 +160,14 @@ def simulate(
     else:
         ctrl, plant = _start(params, op, control, sim, frt)
         state = None
-    out = run_engine(params, sim, table, ctrl, op=op, plant=plant,
-                     raise_on_bound=raise_on_bound, progress=progress,
-                     record_submodules=record_submodules, state=state)
     resolved = {**setup, "grid": repr(grid), **(config or {})}
-    return Result(to_dataset(out, params.N, resolved, attrs, signals))
+    return RunStart(params, op, sim, table, ctrl, plant, state, resolved, attrs, signals,
+                    raise_on_bound)
+
+
+def finish_run(start: RunStart, out) -> Result:
+    """The result of a run prepared by :func:`prepare_run` from its loop's output."""
+    return Result(to_dataset(out, start.params.N, start.resolved, start.attrs, start.signals))
 
 
 def _start(params, op, control, sim, frt) -> tuple:
@@ -165,3 +211,47 @@ def check_method(method, params: MMCParams | None = None, op: OperatingPoint | N
     control = replace(control or ControlConfig(), method=method)
     paper_controller(params, op, control, steady_state(params, op))
     return resolve_method(control.method)
+
+
+def simulate_batch(calls: list[Mapping[str, Any]]) -> list:
+    """Run several simulations, those that can share a compiled loop side by side.
+
+    Each call is the keyword arguments of :func:`simulate`. Runs of the arm-averaged model with
+    equal engine settings, grid frequency and start step run up to
+    :data:`~mmcsim.sim.batch_kernel.LANES` at a time in one loop (:mod:`mmcsim.sim.batch`);
+    every result is the same to the bit as its :func:`simulate` (its ``wall_time_s`` is its
+    share of the batch's loop).
+
+    Parameters
+    ----------
+    calls : list of mapping
+        Keyword arguments of :func:`simulate`, one mapping per run.
+
+    Returns
+    -------
+    list
+        Per call, in order, its :class:`~mmcsim.results.Result` or the exception the call
+        raised (bad input, a numerical blow-up with ``raise_on_bound``, a method failure).
+    """
+    from mmcsim.sim.batch import run_batch
+
+    out: list = [None] * len(calls)
+    starts, where = [], []
+    for i, kw in enumerate(calls):
+        if kw.get("progress") is not None or kw.get("record_submodules"):
+            try:
+                out[i] = simulate(**kw)
+            except Exception as exc:  # noqa: BLE001 - returned per run
+                out[i] = exc
+            continue
+        try:
+            starts.append(prepare_run(**kw))
+            where.append(i)
+        except Exception as exc:  # noqa: BLE001 - returned per run
+            out[i] = exc
+    for i, s, o in zip(where, starts, run_batch(starts), strict=True):
+        try:
+            out[i] = o if isinstance(o, Exception) else finish_run(s, o)
+        except Exception as exc:  # noqa: BLE001 - returned per run
+            out[i] = exc
+    return out

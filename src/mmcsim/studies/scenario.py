@@ -242,13 +242,34 @@ class Scenario:
             An infeasible operating point, or a run above the limits
             (:class:`mmcsim.io.budget.BudgetError`).
         """
+        return simulate(**self.simulate_kwargs(progress, raise_on_bound, allow_large,
+                                               record_submodules, prefix, signals))
+
+    def simulate_kwargs(self, progress=None, raise_on_bound: bool = False,
+                        allow_large: bool = False, record_submodules: bool = False,
+                        prefix=None, signals=None) -> dict:
+        """Check the scenario and give the keyword arguments of its simulation.
+
+        What :meth:`run` passes to :func:`~mmcsim.sim.simulate.simulate`; the parameters are
+        those of :meth:`run`.
+
+        Returns
+        -------
+        dict
+
+        Raises
+        ------
+        ValueError
+            An infeasible operating point, or a run above the limits.
+        """
         from mmcsim.studies.budget import check_scenario
 
         check_scenario(self, allow_large=allow_large)
         check_operating_point(self)
         faulted = self.fault.kind != "none"
-        return simulate(
-            self.params, self.op, self.control, self.sim, self.grid(),
+        return dict(
+            params=self.params, op=self.op, control=self.control, sim=self.sim,
+            grid=self.grid(),
             attrs={"scenario": self.name,
                    "fault_t_start_s": self.fault.t_start if faulted else -1.0,
                    "fault_t_clear_s": self.fault.t_clear if faulted else -1.0},

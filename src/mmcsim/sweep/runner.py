@@ -105,44 +105,103 @@ def run_point(run_id: str, scenario: Scenario | dict | None, overrides: dict, er
         ``run_id``, the metrics, ``outcome``, ``trip_delay_s``, ``error``, ``wall_s``,
         ``worker`` and optionally ``netcdf`` (bytes).
     """
-    from mmcsim.results.metrics import run_metrics
+    return run_points([(run_id, scenario, overrides, error, metrics, want_netcdf)])[0]
+
+
+def run_points(tasks: list[tuple]) -> list[dict]:
+    """Run grid points, those that can share a compiled loop side by side (never raises).
+
+    The runs go through :func:`mmcsim.sim.simulate.simulate_batch`: runs of the arm-averaged
+    model with the same engine settings, grid frequency and start step share one loop, up to
+    :data:`mmcsim.sim.batch_kernel.LANES` at a time (the same results to the bit as one by
+    one). ``wall_s`` of a row is its share of the batch's time.
+
+    Parameters
+    ----------
+    tasks : list of tuple
+        The arguments of :func:`run_point`, one tuple per point.
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`run_point`, in order.
+    """
     from mmcsim.sim import prefix
+    from mmcsim.sim.simulate import simulate_batch
     from mmcsim.studies.scenario import scenario_from_dict
 
-    if isinstance(scenario, Scenario):
-        model = scenario.sim.model
-    else:
-        model = (scenario or {}).get("sim", {}).get("model", "averaged")
-    if model in ("averaged", "submodule"):
-        warm_up(model)
+    for model in sorted({_model_of(t[1]) for t in tasks}):
+        if model in ("averaged", "submodule"):
+            warm_up(model)
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"run_id": run_id}
-    try:
-        if scenario is None:
-            raise ValueError(error or "invalid scenario")
-        sc = scenario if isinstance(scenario, Scenario) else scenario_from_dict(scenario)
-        # the run's budget was checked by run_sweep before dispatch, with the caller's
-        # limits and allow_large (a second check here would ignore both)
-        # a run whose dataset is not saved builds only what its metrics read
-        ds = sc.run(allow_large=True, prefix=prefix.PROCESS,
-                    signals=None if want_netcdf else METRIC_SIGNALS).to_xarray()
-        m = run_metrics(ds)
-        row.update({k: m[k] for k in metrics})
-        row["outcome"] = run_outcome(m)
-        t_trip = m["trip_time_s"]
-        row["trip_delay_s"] = float(f"{t_trip - sc.fault.t_start:.12g}") if (
-            m["tripped"] and sc.fault.kind != "none") else math.nan
-        row["error"] = ""
-        if want_netcdf:
-            row["netcdf"] = bytes(ds.to_netcdf(engine="h5netcdf"))
-    except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
-        msg = str(exc).splitlines()[0] if str(exc) else ""
-        row.update({k: "" for k in metrics})
-        row.update(outcome=ERROR, trip_delay_s=math.nan,
-                   error=error or f"{type(exc).__name__}: {msg}")
-    row["wall_s"] = time.perf_counter() - t0
-    row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
-    return row
+    rows: list[dict[str, Any]] = [{"run_id": t[0]} for t in tasks]
+    scs: list[Any] = [None] * len(tasks)
+    calls, where = [], []
+    for i, (_rid, scenario, _ov, error, _m, want_netcdf) in enumerate(tasks):
+        try:
+            if scenario is None:
+                raise ValueError(error or "invalid scenario")
+            sc = scenario if isinstance(scenario, Scenario) else scenario_from_dict(scenario)
+            # the run's budget was checked by run_sweep before dispatch, with the caller's
+            # limits and allow_large (a second check here would ignore both); a run whose
+            # dataset is not saved builds only what its metrics read
+            calls.append(sc.simulate_kwargs(allow_large=True, prefix=prefix.PROCESS,
+                                            signals=None if want_netcdf else METRIC_SIGNALS))
+            scs[i] = sc
+            where.append(i)
+        except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
+            _failed(rows[i], tasks[i], exc)
+    for i, res in zip(where, simulate_batch(calls), strict=True):
+        try:
+            if isinstance(res, Exception):
+                raise res
+            _fill_row(rows[i], scs[i], res, tasks[i][4], tasks[i][5])
+        except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
+            _failed(rows[i], tasks[i], exc)
+    wall = (time.perf_counter() - t0) / max(len(tasks), 1)
+    worker = f"{os.uname().nodename}:{os.getpid()}"
+    for row in rows:
+        row["wall_s"] = wall
+        row["worker"] = worker
+    return rows
+
+
+def _model_of(scenario: Scenario | dict | None) -> str:
+    if isinstance(scenario, Scenario):
+        return scenario.sim.model
+    return (scenario or {}).get("sim", {}).get("model", "averaged")
+
+
+def _fill_row(row: dict, sc: Scenario, res: Any, metrics: tuple, want_netcdf: bool) -> None:
+    """The metrics, outcome and trip delay of a run's result into its row."""
+    from mmcsim.results.metrics import run_metrics
+
+    ds = res.to_xarray()
+    m = run_metrics(ds)
+    row.update({k: m[k] for k in metrics})
+    row["outcome"] = run_outcome(m)
+    t_trip = m["trip_time_s"]
+    row["trip_delay_s"] = float(f"{t_trip - sc.fault.t_start:.12g}") if (
+        m["tripped"] and sc.fault.kind != "none") else math.nan
+    row["error"] = ""
+    if want_netcdf:
+        row["netcdf"] = bytes(ds.to_netcdf(engine="h5netcdf"))
+
+
+def _failed(row: dict, task: tuple, exc: BaseException) -> None:
+    """A failed run's row: empty metrics, outcome ``error`` and the message."""
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    for k in list(row):
+        if k != "run_id":
+            del row[k]
+    row.update({k: "" for k in task[4]})
+    row.update(outcome=ERROR, trip_delay_s=math.nan,
+               error=task[3] or f"{type(exc).__name__}: {msg}")
+
+
+def _lost(task: tuple, exc: BaseException) -> list[dict]:
+    """Rows of a batch (a task of :func:`run_points`) whose worker died."""
+    return [_lost_run(t, exc) for t in task[0]]
 
 
 def _lost_run(task: tuple, exc: BaseException) -> dict:
@@ -154,15 +213,60 @@ def _lost_run(task: tuple, exc: BaseException) -> dict:
     return row
 
 
+def batch_tasks(tasks: list[tuple], workers: int = 1) -> list[list[tuple]]:
+    """The tasks of a sweep in batches of runs that can share a compiled loop.
+
+    Runs of the arm-averaged model whose engine settings
+    (:func:`mmcsim.sim.batch.shared_settings`), grid frequency and fault start are equal go
+    together, in the order of the sweep; every other run is a batch of its own
+    (where the runs of a batch then start is decided on the worker,
+    :func:`mmcsim.sim.batch.batch_key`). A batch holds
+    :data:`mmcsim.sim.batch_kernel.LANES` runs at most, and fewer when the sweep is small:
+    at least four batches per worker, so that every worker has work and the last batches
+    finish together.
+
+    Parameters
+    ----------
+    tasks : list of tuple
+        Tasks of :func:`run_point`.
+    workers : int
+        Processes (or threads) that run the batches.
+
+    Returns
+    -------
+    list of list of tuple
+    """
+    from mmcsim.sim.batch import shared_settings
+    from mmcsim.sim.batch_kernel import LANES
+
+    size = max(1, min(LANES, len(tasks) // (4 * max(workers, 1))))
+    open_: dict[tuple, list[tuple]] = {}
+    out: list[list[tuple]] = []
+    for t in tasks:
+        sc = t[1]
+        if not isinstance(sc, Scenario) or sc.sim.model != "averaged":
+            out.append([t])
+            continue
+        key = (shared_settings(sc.sim), sc.params.omega,
+               sc.fault.kind != "none" and sc.fault.t_start)
+        group = open_.setdefault(key, [])
+        if not group:
+            out.append(group)
+        group.append(t)
+        if len(group) == size:
+            del open_[key]
+    return out
+
+
 def _task(p: GridPoint, study: Study) -> tuple:
     return (p.run_id, p.scenario if p.resolved is None else p.resolved, p.overrides, p.error,
             tuple(study.metrics), bool(study.save_netcdf))
 
 
 # ----------------------------------------------------------------------------- backends
-def _serial(tasks: list[tuple], **_: Any) -> Iterator[dict]:
+def _serial(tasks: list[tuple], func: Callable = run_point, **_: Any) -> Iterator[Any]:
     for t in tasks:
-        yield run_point(*t)
+        yield func(*t)
 
 
 def _joblib(tasks: list[tuple], n_jobs: int | None = None, func: Callable = run_point,
@@ -219,7 +323,7 @@ def _workers_ignore_sigint() -> Iterator[None]:
 
 
 def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,
-          **_: Any) -> Iterator[dict]:
+          func: Callable = run_point, **_: Any) -> Iterator[Any]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -232,14 +336,14 @@ def _dask(tasks: list[tuple], client: Any = None, scheduler: str | None = None,
     futures = []
     try:
         client.run(warm_up)
-        futures = [client.submit(run_point, *t, key=f"mmcsim-run-{t[0]}-{token}-{i}",
-                                 pure=False) for i, t in enumerate(tasks)]
+        futures = [client.submit(func, *t, key=f"mmcsim-run-{token}-{i}", pure=False)
+                   for i, t in enumerate(tasks)]
         task_of = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for fut in as_completed(futures):
             try:
                 res = fut.result()
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
-                res = _lost_run(task_of[fut.key], exc)
+                res = _lost(task_of[fut.key], exc)
             fut.release()
             yield res
     finally:
@@ -727,12 +831,16 @@ def run_sweep(
     n_failed = sum(1 for r in done.values() if r.get("outcome") == ERROR)
     n_run = 0
     new_timing = not timing.exists()
-    stream = _BACKEND_FUNCS[backend](tasks, n_jobs=n_jobs, client=client, scheduler=scheduler)
+    if backend == "dask" and client is not None:
+        workers = max(1, sum(client.nthreads().values()))
+    batches = [(b,) for b in batch_tasks(tasks, workers)]
+    stream = _BACKEND_FUNCS[backend](batches, n_jobs=n_jobs, client=client, scheduler=scheduler,
+                                     func=run_points)
     try:
         with table.open("a", newline="") as fh, timing.open("a", newline="") as th:
             if new_timing:
                 _fsync_append(th, _csv_line(["run_id", "wall_s", "worker"]))
-            for res in stream:
+            for res in (row for rows in stream for row in rows):
                 nc = res.pop("netcdf", None)
                 if nc is not None:
                     write_bytes_atomic(out / "runs" / f"{res['run_id']}.nc", nc)

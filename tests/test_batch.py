@@ -1,0 +1,114 @@
+"""The batched engine: runs side by side in one loop give the bits of their runs alone."""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mmcsim.sim.batch import batch_key, run_batch
+from mmcsim.sim.batch_kernel import LANES
+from mmcsim.sim.engine import run_engine
+from mmcsim.sim.prefix import PrefixCache
+from mmcsim.sim.simulate import prepare_run, simulate, simulate_batch
+from mmcsim.studies.scenario import scenario_from_dict
+
+
+def sag(ratio, angle_deg, method=4, t_end=0.3, t_start=0.1, **sim):
+    """A sequence sag at |U+| = 0.5 pu with |U-| = ratio |U+| at the given angle."""
+    un = ratio * 0.5 * cmath.exp(1j * math.radians(angle_deg))
+    return scenario_from_dict({
+        "sim": {"model": "averaged", "t_end": t_end, "rec_dt": 1e-3, **sim},
+        "control": {"method": method},
+        "fault": {"kind": "sequence", "u_pos": [0.5, 0.0], "u_neg": [un.real, un.imag],
+                  "t_start": t_start, "t_clear": t_start + 0.15}})
+
+
+def kwargs(sc, prefix=None):
+    return sc.simulate_kwargs(prefix=prefix)
+
+
+def alone(kw):
+    s = prepare_run(**kw)
+    return s, run_engine(s.params, s.sim, s.table, s.ctrl, op=s.op, plant=s.plant,
+                         raise_on_bound=False, state=s.state)
+
+
+def same_run(a_start, a, b_start, b):
+    """Every recorded bit, the status, the stop, the extremes and the end state agree."""
+    assert a.status == b.status and a.trip_cause == b.trip_cause
+    assert a.stop_time == b.stop_time
+    assert a.rec.tobytes() == b.rec.tobytes()
+    assert a.last_state.tobytes() == b.last_state.tobytes()
+    assert a.attrs["extremes"] == b.attrs["extremes"]
+    for f in ("i_arm", "v_sum", "m", "u_arm", "S", "q"):
+        assert a_start.plant.st[0][f].tobytes() == b_start.plant.st[0][f].tobytes(), f
+    assert a_start.ctrl.st.tobytes() == b_start.ctrl.st.tobytes()
+    assert a_start.ctrl.m_state.tobytes() == b_start.ctrl.m_state.tobytes()
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    """Ten runs of one batch key: sags of every depth, a trip, a bound violation."""
+    runs = [sag(r, a) for r, a in [(0.2, 0), (1.0825, 30), (1.5, 70), (0.0, 0), (0.6, 120),
+                                   (2.5, 200), (1.2, 300), (0.9, 10), (0.3, 45)]]
+    # a lane whose solver guard lies below its fault current: it stops on the bound
+    peak = simulate(**kwargs(runs[2])).attrs["i_arm_max_A"]
+    runs.append(replace(runs[2], sim=replace(runs[2].sim, i_abort=0.9 * peak)))
+    return runs
+
+
+def test_mixed_batch_matches_runs_alone(mixed):
+    singles = [alone(kwargs(sc)) for sc in mixed]
+    starts = [prepare_run(**kwargs(sc)) for sc in mixed]
+    assert len({batch_key(s) for s in starts}) == 1 and len(starts) > LANES
+    outs = run_batch(starts)
+    status = [o.status_text for o in outs]
+    assert "tripped" in status and "numerical or physical bound violated" in status
+    assert status.count("completed") >= 7
+    for (sa, a), sb, b in zip(singles, starts, outs, strict=True):
+        same_run(sa, a, sb, b)
+
+
+def test_batch_from_shared_prefixes_matches_runs_alone(mixed):
+    """Runs that start from a prefix snapshot (step > 0) batch together, and agree too."""
+    cache = PrefixCache()
+    simulate(**kwargs(mixed[0], cache))  # stores the prefix
+    starts = [prepare_run(**kwargs(sc, cache)) for sc in mixed[:6]]
+    steps = {int(s.state[0][0]["step"]) for s in starts}
+    assert len(steps) == 1 and steps.pop() > 0
+    singles = [alone(kwargs(sc, cache)) for sc in mixed[:6]]
+    for (sa, a), sb, b in zip(singles, starts, run_batch(starts), strict=True):
+        same_run(sa, a, sb, b)
+
+
+def test_batch_keys_split_what_cannot_share_a_loop():
+    base = sag(0.5, 0)
+    other_step = sag(0.5, 0, rec_dt=2e-3)
+    other_start = sag(0.5, 0, t_start=0.12)
+    sub = replace(base, sim=replace(base.sim, model="submodule"),
+                  params=replace(base.params, N=8))
+    cache = PrefixCache()
+    keys = [batch_key(prepare_run(**kwargs(sc, cache)))
+            for sc in (base, other_step, other_start, sub)]
+    assert keys[3] is None
+    assert len({k for k in keys[:3]}) == 3
+    guard = replace(base, sim=replace(base.sim, i_abort=1e4))
+    assert batch_key(prepare_run(**kwargs(guard))) == batch_key(prepare_run(**kwargs(base)))
+
+
+def test_simulate_batch_results_and_errors():
+    """simulate_batch gives each call's Result, or the exception the call raised."""
+    good = [sag(r, 40) for r in (0.4, 0.8, 1.1)]
+    calls = [kwargs(sc) for sc in good]
+    calls.insert(1, {**calls[0], "sim": replace(good[0].sim, T_s=2e-4)})  # T_s mismatch
+    res = simulate_batch(calls)
+    assert isinstance(res[1], ValueError) and "T_s" in str(res[1])
+    for r, sc in zip([res[0], *res[2:]], good, strict=True):
+        ref = simulate(**kwargs(sc)).to_xarray()
+        ds = r.to_xarray()
+        for v in ref.data_vars:
+            assert np.array_equal(ds[v].values, ref[v].values, equal_nan=True), v
