@@ -47,6 +47,15 @@ def shared_settings(sim) -> tuple:
 
     All of :class:`~mmcsim.sim.engine.SimConfig` but the solver guards ``i_abort`` and
     ``v_abort_factor``: each lane has its own bounds.
+
+    Parameters
+    ----------
+    sim : SimConfig
+        A run's engine settings.
+
+    Returns
+    -------
+    tuple
     """
     return astuple(replace(sim, i_abort=None, v_abort_factor=3.0))
 

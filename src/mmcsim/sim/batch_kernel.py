@@ -77,7 +77,21 @@ def _x(r, k):
 
 @njit(cache=True, _nrt=False)
 def load_lane(X, k, plant, ls, i_abort, v_abort):
-    """Copy a run's plant state, constants, bounds and grid segment into lane ``k``."""
+    """Copy a run's plant state, constants, bounds and grid segment into lane ``k``.
+
+    Parameters
+    ----------
+    X : ndarray, shape (ROWS * LANES,)
+        The lanes' state (written).
+    k : int
+        Lane.
+    plant : Plant
+        The run's plant (arm-averaged).
+    ls : record
+        The run's :data:`~mmcsim.sim.kernel.LOOP_STATE` (its cached grid segment).
+    i_abort, v_abort : float
+        The run's solver guards (A, V).
+    """
     st = plant.st[0]
     net = plant.net[0]
     for j in range(6):

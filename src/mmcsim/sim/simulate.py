@@ -98,6 +98,25 @@ class RunStart(NamedTuple):
 
     Its settings, its start state and what its result needs (the arguments of
     :func:`simulate`, resolved).
+
+    Attributes
+    ----------
+    params, op, sim
+        Plant parameters, set-points and engine settings.
+    table : ndarray
+        Grid voltage table.
+    ctrl, plant
+        Controller and plant at the start (advanced by the run).
+    state : tuple or None
+        Loop state and record array of a shared prefix, or None (step 0).
+    resolved : dict
+        The resolved configuration the result stores.
+    attrs : mapping or None
+        Extra result attributes.
+    signals : collection of str or None
+        Signals the result keeps.
+    raise_on_bound : bool
+        Raise on a numerical blow-up.
     """
 
     params: MMCParams
@@ -120,7 +139,14 @@ def prepare_run(params=None, op=None, control=None, sim=None, grid=None, attrs=N
 
     The start is step 0 (the steady state of the operating point), or the stored state at
     the end of the shared prefix when ``prefix`` holds it (the first run of a group runs the
-    prefix and stores it). Parameters as for :func:`simulate`.
+    prefix and stores it).
+
+    Parameters
+    ----------
+    params, op, control, sim, grid, attrs, config
+        As for :func:`simulate`.
+    raise_on_bound, progress, record_submodules, prefix, signals
+        As for :func:`simulate`.
 
     Returns
     -------
@@ -166,7 +192,19 @@ def prepare_run(params=None, op=None, control=None, sim=None, grid=None, attrs=N
 
 
 def finish_run(start: RunStart, out) -> Result:
-    """The result of a run prepared by :func:`prepare_run` from its loop's output."""
+    """The result of a run prepared by :func:`prepare_run` from its loop's output.
+
+    Parameters
+    ----------
+    start : RunStart
+        The run.
+    out : RunOutput
+        Its loop's output.
+
+    Returns
+    -------
+    Result
+    """
     return Result(to_dataset(out, start.params.N, start.resolved, start.attrs, start.signals))
 
 

@@ -250,8 +250,12 @@ class Scenario:
                         prefix=None, signals=None) -> dict:
         """Check the scenario and give the keyword arguments of its simulation.
 
-        What :meth:`run` passes to :func:`~mmcsim.sim.simulate.simulate`; the parameters are
-        those of :meth:`run`.
+        What :meth:`run` passes to :func:`~mmcsim.sim.simulate.simulate`.
+
+        Parameters
+        ----------
+        progress, raise_on_bound, allow_large, record_submodules, prefix, signals
+            As for :meth:`run`.
 
         Returns
         -------

@@ -56,7 +56,8 @@ _WARMED: set[str] = set()
 def warm_up(model: str = "averaged") -> float:
     """Run a tiny simulation of ``model`` once per process (loads or compiles its loop).
 
-    The loop is compiled once per arm model, so each model a worker runs is warmed apart.
+    The loop is compiled once per arm model, so each model a worker runs is warmed apart; for
+    the arm-averaged model also the batched loop (two runs side by side).
 
     Parameters
     ----------
@@ -74,8 +75,12 @@ def warm_up(model: str = "averaged") -> float:
     from mmcsim.studies.scenario import scenario_from_dict
 
     # a 2 ms compile run of the process, not one of the user's: no budget check
-    scenario_from_dict({"sim": {"model": model, "t_end": 0.002, "rec_dt": 1e-3}}).run(
-        allow_large=True)
+    sc = scenario_from_dict({"sim": {"model": model, "t_end": 0.002, "rec_dt": 1e-3}})
+    sc.run(allow_large=True)
+    if model == "averaged":  # and the batched loop the sweep's averaged runs share
+        from mmcsim.sim.simulate import simulate_batch
+
+        simulate_batch([sc.simulate_kwargs(allow_large=True)] * 2)
     _WARMED.add(model)
     return time.perf_counter() - t0
 
