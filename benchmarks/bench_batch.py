@@ -9,10 +9,14 @@ reference generator instead of the paper's controller at the rated point, unfaul
 share alone: eight copies of one run). Every batched
 run is checked to give the bits of its run alone. Writes ``benchmarks/results/batch.json``.
 
+``--asm`` instead counts the packed (vector) and scalar double-precision arithmetic instructions
+in the machine code of the batch's plant kernels (``_plant_step``, ``_insert``), compiled afresh
+for this CPU: the check that LLVM vectorised them.
+
 Usage::
 
     PYTHONPATH=src python benchmarks/bench_batch.py [--rounds 5] [--method 4]
-        [--controller paper|openloop]
+        [--controller paper|openloop] [--asm]
 """
 
 from __future__ import annotations
@@ -68,13 +72,41 @@ def starts(scs: list, openloop) -> list:
     return out
 
 
+def count_vector_ops() -> dict:
+    """Packed and scalar double arithmetic instructions of the batch's plant kernels."""
+    import re
+
+    import numpy as np
+    from numba import njit
+
+    import mmcsim.sim.batch_kernel as bk
+
+    X = np.zeros(bk.ROWS * bk.LANES)
+    out = {}
+    for name, args in (("_plant_step", (X, 2e-5)), ("_insert", (X,))):
+        f = njit(_nrt=False, error_model="numpy")(getattr(bk, name).py_func)  # not cached
+        f(*args)
+        asm = next(iter(f.inspect_asm().values()))
+        ops = re.findall(r"\bv(?:add|sub|mul|div)(pd|sd)\b[^\n]*?%([xyz]mm)", asm)
+        out[name] = {"packed_zmm": sum(1 for k, r in ops if k == "pd" and r == "zmm"),
+                     "packed_other": sum(1 for k, r in ops if k == "pd" and r != "zmm"),
+                     "scalar": sum(1 for k, _ in ops if k == "sd")}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--method", type=int, default=4)
     ap.add_argument("--controller", choices=("paper", "openloop"), default="paper")
     ap.add_argument("--json", type=Path, default=HERE / "results" / "batch.json")
+    ap.add_argument("--asm", action="store_true", help=count_vector_ops.__doc__)
     args = ap.parse_args()
+    if args.asm:
+        for name, c in count_vector_ops().items():
+            print(f"{name}: {c['packed_zmm']} packed (zmm), {c['packed_other']} packed "
+                  f"(xmm/ymm), {c['scalar']} scalar double add/sub/mul/div")
+        return
     scs = scenarios(args.method, args.controller == "paper")
     openloop = None
     if args.controller == "openloop":
