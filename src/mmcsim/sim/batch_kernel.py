@@ -33,9 +33,8 @@ from mmcsim.refcalc.sequences import seq_to_abc
 from mmcsim.sim.kernel import BOUND_VIOLATED, COMPLETED, _record, _sample_and_control
 
 #: Runs per batch: the lanes of the structure of arrays (a compile-time constant; 8 doubles
-#: are one AVX-512 register or two AVX2 registers). :func:`_sample_lanes` names each lane.
+#: are one AVX-512 register or two AVX2 registers).
 LANES = 8
-assert LANES == 8, "_sample_lanes calls lanes 0 to 7 by name"
 
 _U = np.uint64
 _SQRT2 = math.sqrt(2.0)
@@ -307,32 +306,6 @@ def _sample_lane(X, k, ls, plant, ctrl, t, delay):
 
 
 @njit(cache=True, _nrt=False)
-def _sample_lanes(X, lss, plants, ctrls, t, delay, live):
-    """:func:`_sample_lane` of every live lane.
-
-    The lanes' tuples are indexed by constants, one call per lane: an index that varies at
-    run time makes numba copy the whole tuple to the stack at every access (8 controllers,
-    a few kB), which cost more than the controller samples of the lanes themselves.
-    """
-    if live & 1:
-        _sample_lane(X, 0, lss[0], plants[0], ctrls[0], t, delay)
-    if live & 2:
-        _sample_lane(X, 1, lss[1], plants[1], ctrls[1], t, delay)
-    if live & 4:
-        _sample_lane(X, 2, lss[2], plants[2], ctrls[2], t, delay)
-    if live & 8:
-        _sample_lane(X, 3, lss[3], plants[3], ctrls[3], t, delay)
-    if live & 16:
-        _sample_lane(X, 4, lss[4], plants[4], ctrls[4], t, delay)
-    if live & 32:
-        _sample_lane(X, 5, lss[5], plants[5], ctrls[5], t, delay)
-    if live & 64:
-        _sample_lane(X, 6, lss[6], plants[6], ctrls[6], t, delay)
-    if live & 128:
-        _sample_lane(X, 7, lss[7], plants[7], ctrls[7], t, delay)
-
-
-@njit(cache=True, _nrt=False)
 def _finish(cfg, plant, sched, rec, ls, X, k, step, c2, s2):
     """Close lane ``k`` at ``step``.
 
@@ -413,7 +386,9 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
         sampled = n_ctrl == 0
         # 1. sample, control, hold (lane by lane, the scalar kernels)
         if sampled:
-            _sample_lanes(X, lss, plants, ctrls, t, cfg.delay, live)
+            for k in range(n_lanes):
+                if (live >> k) & 1 == 1:
+                    _sample_lane(X, k, lss[k], plants[k], ctrls[k], t, cfg.delay)
         # 3. modulate (all lanes; the averaged arms have no balancing instant)
         _insert(X)
         # 4. record; a lane whose controller stopped ends here (the single loop's break)
