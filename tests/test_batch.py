@@ -52,9 +52,10 @@ def same_run(a_start, a, b_start, b):
 
 @pytest.fixture(scope="module")
 def mixed():
-    """Ten runs of one batch key: sags of every depth, a trip, a bound violation."""
-    runs = [sag(r, a) for r, a in [(0.2, 0), (1.0825, 30), (1.5, 70), (0.0, 0), (0.6, 120),
-                                   (2.5, 200), (1.2, 300), (0.9, 10), (0.3, 45)]]
+    """Ten runs of one batch key: sags of every depth, six methods, a trip, a bound violation."""
+    runs = [sag(r, a, m) for r, a, m in [
+        (0.2, 0, 4), (1.0825, 30, 5), (1.5, 70, 4), (0.0, 0, 0), (0.6, 120, 6), (2.5, 200, 4),
+        (1.2, 300, 3), (0.9, 10, 4), (0.3, 45, 1)]]
     # a lane whose solver guard lies below its fault current: it stops on the bound
     peak = simulate(**kwargs(runs[2])).attrs["i_arm_max_A"]
     runs.append(replace(runs[2], sim=replace(runs[2].sim, i_abort=0.9 * peak)))
