@@ -113,3 +113,52 @@ def test_simulate_batch_results_and_errors():
         ds = r.to_xarray()
         for v in ref.data_vars:
             assert np.array_equal(ds[v].values, ref[v].values, equal_nan=True), v
+
+
+def test_a_failing_batch_runs_its_runs_alone(monkeypatch):
+    """A batch whose loop raises gives each run's own result (run again alone)."""
+    import mmcsim.sim.batch as batch
+
+    def broken(starts, raise_on_bound):
+        raise ZeroDivisionError("division by zero in a lane's controller")
+
+    monkeypatch.setattr(batch, "_run_lanes", broken)
+    good = [sag(r, 40) for r in (0.4, 0.8)]
+    res = simulate_batch([kwargs(sc) for sc in good])
+    for r, sc in zip(res, good, strict=True):
+        ref = simulate(**kwargs(sc)).to_xarray()
+        assert np.array_equal(r.to_xarray()["i_arm"].values, ref["i_arm"].values)
+
+
+def test_lanes_of_different_converters_delay_and_start(mixed):
+    """Lanes with other parameters, no computation delay, a start between two samples."""
+    from mmcsim.sim.engine import run_prefix
+
+    base = mixed[0]
+    other = replace(base, params=replace(base.params, C_SM=8e-3, N=400, R_dc=0.5,
+                                         L_dc=0.01))
+    earthed = replace(base, params=replace(base.params, neutral="earthed"),
+                      control=replace(base.control, method=0))
+    runs = [base, other, earthed, mixed[5]]
+    singles = [alone(kwargs(sc)) for sc in runs]
+    starts = [prepare_run(**kwargs(sc)) for sc in runs]
+    assert len({batch_key(s) for s in starts}) == 1
+    for (sa, a), sb, b in zip(singles, starts, run_batch(starts), strict=True):
+        same_run(sa, a, sb, b)
+    nodelay = [replace(sc, sim=replace(sc.sim, delay_samples=0)) for sc in runs]
+    singles = [alone(kwargs(sc)) for sc in nodelay]
+    starts = [prepare_run(**kwargs(sc)) for sc in nodelay]
+    for (sa, a), sb, b in zip(singles, starts, run_batch(starts), strict=True):
+        same_run(sa, a, sb, b)
+
+    def started_at(sc, n):  # n is not a multiple of the 5 steps per controller sample
+        s = prepare_run(**kwargs(sc))
+        snap = run_prefix(s.params, s.sim, s.table, s.ctrl, s.plant, n)
+        return s._replace(ctrl=snap.ctrl, plant=snap.plant, state=(snap.ls, snap.rec))
+
+    a_starts = [started_at(sc, 2002) for sc in runs[:2]]
+    a_outs = [run_engine(s.params, s.sim, s.table, s.ctrl, op=s.op, plant=s.plant,
+                         raise_on_bound=False, state=s.state) for s in a_starts]
+    b_starts = [started_at(sc, 2002) for sc in runs[:2]]
+    for sa, a, sb, b in zip(a_starts, a_outs, b_starts, run_batch(b_starts), strict=True):
+        same_run(sa, a, sb, b)

@@ -21,6 +21,14 @@ from mmcsim.sim.engine import RunOutput, loop_records, run_engine, run_output
 from mmcsim.sim.kernel import LOOP_STATE
 
 
+class BatchFailure(RuntimeError):
+    """An error stopped a batch's loop (a run's controller raised): none of its runs is done.
+
+    The runs of the batch are advanced part of the way; :func:`mmcsim.sim.simulate.simulate_batch`
+    runs each of them again alone, where the error belongs to its own run.
+    """
+
+
 def batch_key(start) -> tuple | None:
     """What runs of one batch have in common, or None for a run that runs alone.
 
@@ -75,7 +83,8 @@ def run_batch(starts: list, raise_on_bound: bool | None = None) -> list:
     list
         Per run, in order, its :class:`~mmcsim.sim.engine.RunOutput`, or the exception its
         output raised (:class:`~mmcsim.sim.engine.SimulationError`,
-        :class:`~mmcsim.sim.engine.MethodFailure`).
+        :class:`~mmcsim.sim.engine.MethodFailure`), or :class:`BatchFailure` for every run
+        of a batch whose loop raised.
     """
     outs: list = [None] * len(starts)
     groups: dict[tuple, list[int]] = {}
@@ -91,8 +100,12 @@ def run_batch(starts: list, raise_on_bound: bool | None = None) -> list:
             if len(chunk) == 1:  # alone, the single loop is the faster
                 outs[chunk[0]] = _alone(starts[chunk[0]], raise_on_bound)
                 continue
-            for i, out in zip(chunk, _run_lanes([starts[i] for i in chunk], raise_on_bound),
-                              strict=True):
+            try:
+                lanes = _run_lanes([starts[i] for i in chunk], raise_on_bound)
+            except Exception as exc:  # noqa: BLE001 - the batch's runs are not done
+                lanes = [BatchFailure(f"the batch stopped: {type(exc).__name__}: {exc}")] \
+                    * len(chunk)
+            for i, out in zip(chunk, lanes, strict=True):
                 outs[i] = out
     return outs
 

@@ -87,7 +87,8 @@ def load_lane(X, k, plant, ls, i_abort, v_abort):
     plant : Plant
         The run's plant (arm-averaged).
     ls : record
-        The run's :data:`~mmcsim.sim.kernel.LOOP_STATE` (its cached grid segment).
+        The run's :data:`~mmcsim.sim.kernel.LOOP_STATE` (its cached grid segment and held
+        references).
     i_abort, v_abort : float
         The run's solver guards (A, V).
     """
@@ -112,6 +113,8 @@ def load_lane(X, k, plant, ls, i_abort, v_abort):
     X[_x(R_OK, k)] = 1.0
     for p in range(6):
         X[_x(R_GP + p, k)] = ls.ug_cache[2 + p]
+    for j in range(6):  # the references held since the last sample (a start between samples)
+        X[_x(R_REF + j, k)] = ls.held.u_ref[j]
 
 
 @njit(cache=True, inline="always", _nrt=False, error_model="numpy")
@@ -273,10 +276,11 @@ def _plant_step(X, dt):
             X[_x(R_I + j, k)] = i
             v = X[_x(R_V + j, k)] + X[_x(R_M + j, k)] * q / X[_x(R_CARM, k)]
             X[_x(R_V + j, k)] = v
-            # plant_step's bound check without branches: x - x == 0 exactly when x is finite
+            # plant_step's bound check without branches (its comparisons, negated: the same
+            # answer for every value, NaN included); x - x == 0 exactly when x is finite
             vab = X[_x(R_VAB, k)]
-            ok = ((i - i == 0.0) & (v - v == 0.0) & (abs(i) <= X[_x(R_IAB, k)])
-                  & (v <= vab) & (v >= -1e-3 * vab))
+            ok = ((i - i == 0.0) & (v - v == 0.0) & (not abs(i) > X[_x(R_IAB, k)])
+                  & (not v > vab) & (not v < -1e-3 * vab))
             X[_x(R_OK, k)] = min(X[_x(R_OK, k)], 1.0 if ok else 0.0)
 
 

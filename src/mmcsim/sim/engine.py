@@ -111,6 +111,11 @@ class SimConfig:
                    self.balancing_period, f"None or an integer multiple of dt = {self.dt}")
         require(self.delay_samples in (0, 1), "delay_samples", self.delay_samples, "0 or 1")
         require(self.v_abort_factor > 1.0, "v_abort_factor", self.v_abort_factor, "> 1")
+        if self.i_abort is not None:
+            v = self.i_abort
+            require(isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and v > 0, "i_abort", v, "None or a finite number "
+                    "> 0 (A)")
 
 
 @dataclass

@@ -101,8 +101,12 @@ class RunStart(NamedTuple):
 
     Attributes
     ----------
-    params, op, sim
-        Plant parameters, set-points and engine settings.
+    params : MMCParams
+        Plant parameters.
+    op : OperatingPoint
+        Set-points.
+    sim : SimConfig
+        Engine settings.
     table : ndarray
         Grid voltage table.
     ctrl, plant
@@ -120,7 +124,7 @@ class RunStart(NamedTuple):
     """
 
     params: MMCParams
-    op: OperatingPoint
+    op: Any  # OperatingPoint (refcalc.compare has a class of that name too)
     sim: SimConfig
     table: np.ndarray
     ctrl: Any
@@ -258,7 +262,8 @@ def simulate_batch(calls: list[Mapping[str, Any]]) -> list:
     equal engine settings, grid frequency and start step run up to
     :data:`~mmcsim.sim.batch_kernel.LANES` at a time in one loop (:mod:`mmcsim.sim.batch`);
     every result is the same to the bit as its :func:`simulate` (its ``wall_time_s`` is its
-    share of the batch's loop).
+    share of the batch's loop). The runs of a batch whose loop raised (an error in one run's
+    controller) run again alone, so that each error stays with its own run.
 
     Parameters
     ----------
@@ -271,7 +276,7 @@ def simulate_batch(calls: list[Mapping[str, Any]]) -> list:
         Per call, in order, its :class:`~mmcsim.results.Result` or the exception the call
         raised (bad input, a numerical blow-up with ``raise_on_bound``, a method failure).
     """
-    from mmcsim.sim.batch import run_batch
+    from mmcsim.sim.batch import BatchFailure, run_batch
 
     out: list = [None] * len(calls)
     starts, where = [], []
@@ -289,7 +294,10 @@ def simulate_batch(calls: list[Mapping[str, Any]]) -> list:
             out[i] = exc
     for i, s, o in zip(where, starts, run_batch(starts), strict=True):
         try:
-            out[i] = o if isinstance(o, Exception) else finish_run(s, o)
+            if isinstance(o, BatchFailure):  # its batch stopped: the run alone, from its start
+                out[i] = simulate(**calls[i])
+            else:
+                out[i] = o if isinstance(o, Exception) else finish_run(s, o)
         except Exception as exc:  # noqa: BLE001 - returned per run
             out[i] = exc
     return out

@@ -156,7 +156,11 @@ def run_points(tasks: list[tuple]) -> list[dict]:
             where.append(i)
         except Exception as exc:  # noqa: BLE001 - a failing run is recorded, not raised
             _failed(rows[i], tasks[i], exc)
-    for i, res in zip(where, simulate_batch(calls), strict=True):
+    try:
+        results = simulate_batch(calls)
+    except Exception as exc:  # noqa: BLE001 - never raises: every run of the batch failed
+        results = [exc] * len(calls)
+    for i, res in zip(where, results, strict=True):
         try:
             if isinstance(res, Exception):
                 raise res
