@@ -296,6 +296,35 @@ GRID_CACHE_SIZE = 8
 
 
 @njit(cache=True, inline="always", _nrt=False)
+def grid_segment_to_cache(schedule, t, cache):
+    """Write the segment active at ``t`` into a grid cache (:func:`grid_voltage_abc_cached`).
+
+    Parameters
+    ----------
+    schedule : ndarray
+        Voltage table, shape ``(n, 7)``.
+    t : float
+        Time in s.
+    cache : ndarray
+        Shape ``(GRID_CACHE_SIZE,)``, written: the segment's time span and phase phasors.
+    """
+    i = segment_index(schedule, t)
+    up = complex(schedule[i, 1], schedule[i, 2])
+    un = complex(schedule[i, 3], schedule[i, 4])
+    u0 = complex(schedule[i, 5], schedule[i, 6])
+    ua, ub, uc = seq_to_abc(up, un, u0)
+    # row i is active from its t_from (row 0: from -inf) to the next row's t_from
+    cache[0] = schedule[i, 0] if i > 0 else -math.inf
+    cache[1] = schedule[i + 1, 0] if i + 1 < schedule.shape[0] else math.inf
+    cache[2] = ua.real
+    cache[3] = ua.imag
+    cache[4] = ub.real
+    cache[5] = ub.imag
+    cache[6] = uc.real
+    cache[7] = uc.imag
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def grid_voltage_abc_cached(schedule, t, cos_wt, sin_wt, cache, out3):
     """:func:`grid_voltage_abc_rot` with the phase phasors of the active segment cached.
 
@@ -320,20 +349,7 @@ def grid_voltage_abc_cached(schedule, t, cos_wt, sin_wt, cache, out3):
         Output, shape ``(3,)``: ``u_a, u_b, u_c`` in V.
     """
     if not (cache[0] <= t < cache[1]):
-        i = segment_index(schedule, t)
-        up = complex(schedule[i, 1], schedule[i, 2])
-        un = complex(schedule[i, 3], schedule[i, 4])
-        u0 = complex(schedule[i, 5], schedule[i, 6])
-        ua, ub, uc = seq_to_abc(up, un, u0)
-        # row i is active from its t_from (row 0: from -inf) to the next row's t_from
-        cache[0] = schedule[i, 0] if i > 0 else -math.inf
-        cache[1] = schedule[i + 1, 0] if i + 1 < schedule.shape[0] else math.inf
-        cache[2] = ua.real
-        cache[3] = ua.imag
-        cache[4] = ub.real
-        cache[5] = ub.imag
-        cache[6] = uc.real
-        cache[7] = uc.imag
+        grid_segment_to_cache(schedule, t, cache)
     out3[0] = phasor_to_inst_rot(complex(cache[2], cache[3]), cos_wt, sin_wt)
     out3[1] = phasor_to_inst_rot(complex(cache[4], cache[5]), cos_wt, sin_wt)
     out3[2] = phasor_to_inst_rot(complex(cache[6], cache[7]), cos_wt, sin_wt)

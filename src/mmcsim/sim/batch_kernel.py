@@ -27,10 +27,14 @@ import numpy as np
 from numba import njit
 
 from mmcsim._jitcache import invalidate_stale
-from mmcsim.faults.schedule import grid_voltage_abc_rot, segment_index
-from mmcsim.plant.model import plant_insert
-from mmcsim.refcalc.sequences import seq_to_abc
-from mmcsim.sim.kernel import BOUND_VIOLATED, COMPLETED, _record, _sample_and_control
+from mmcsim.faults.schedule import grid_segment_to_cache
+from mmcsim.sim.kernel import (
+    BOUND_VIOLATED,
+    COMPLETED,
+    _record,
+    _sample_and_control,
+    end_chunk,
+)
 
 #: Runs per batch: the lanes of the structure of arrays (a compile-time constant; 8 doubles
 #: are one AVX-512 register or two AVX2 registers).
@@ -152,20 +156,7 @@ def _refresh(X, scheds, lss, t, live):
             continue
         cache = lss[k].ug_cache
         if not (cache[0] <= t < cache[1]):
-            schedule = scheds[k]
-            i = segment_index(schedule, t)
-            up = complex(schedule[i, 1], schedule[i, 2])
-            un = complex(schedule[i, 3], schedule[i, 4])
-            u0 = complex(schedule[i, 5], schedule[i, 6])
-            ua, ub, uc = seq_to_abc(up, un, u0)
-            cache[0] = schedule[i, 0] if i > 0 else -math.inf
-            cache[1] = schedule[i + 1, 0] if i + 1 < schedule.shape[0] else math.inf
-            cache[2] = ua.real
-            cache[3] = ua.imag
-            cache[4] = ub.real
-            cache[5] = ub.imag
-            cache[6] = uc.real
-            cache[7] = uc.imag
+            grid_segment_to_cache(scheds[k], t, cache)
             for q in range(6):
                 X[_x(R_GP + q, k)] = cache[2 + q]
         lo = max(lo, cache[0])
@@ -317,19 +308,7 @@ def _finish(cfg, plant, sched, rec, ls, X, k, step, c2, s2):
     :func:`~mmcsim.sim.kernel.run_loop` leaves it, and a run that ends records its last row.
     """
     _to_plant(X, k, plant.st[0])
-    ls.step = step
-    ls.rot[0] = c2
-    ls.rot[1] = s2
-    ls.t_stop = cfg.t0 + step * cfg.dt
-    n_rec = rec.shape[0]
-    if (ls.code != COMPLETED or step == cfg.n_steps) and ls.ir < n_rec and (
-            ls.ir == 0 or rec[ls.ir - 1].t < ls.t_stop):
-        c0 = math.cos(cfg.omega * ls.t_stop)
-        s0 = math.sin(cfg.omega * ls.t_stop)
-        grid_voltage_abc_rot(sched, ls.t_stop, c0, s0, ls.ug0)
-        plant_insert(plant, ls.held.u_ref)
-        _record(rec[ls.ir], ls, plant, ls.t_stop, ls.ug0, False)
-        ls.ir += 1
+    end_chunk(cfg, plant, sched, rec, ls, step, c2, s2)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")

@@ -243,12 +243,32 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
         if not ok:
             ls.code = BOUND_VIOLATED  # the state that broke is the one at t + dt
             break
+    end_chunk(cfg, plant, sched, rec, ls, step, c2, s2)
+
+
+@njit(cache=True, _nrt=False)
+def end_chunk(cfg, plant, sched, rec, ls, step, c2, s2):
+    """Leave the loop state at ``step``; when the run ends, record its last row.
+
+    ``ls.step``, the rotation ``(c2, s2)`` of the next step and ``ls.t_stop``; the last row is
+    the state at the stop (trip, bound violation or t_end), unless the last row is already
+    there. Called by :func:`run_loop` and by the batched loop for each of its runs
+    (:mod:`mmcsim.sim.batch_kernel`).
+
+    Parameters
+    ----------
+    cfg, plant, sched, rec, ls
+        As for :func:`run_loop` (the plant's record up to date).
+    step : int
+        The first step not run.
+    c2, s2 : float
+        cos and sin of omega t at ``step``, as the loop rotated them.
+    """
     ls.step = step
     ls.rot[0] = c2
     ls.rot[1] = s2
-    ls.t_stop = cfg.t0 + step * dt
-    # the last row is the state at the stop (trip, bound violation or t_end)
-    if (ls.code != COMPLETED or step == cfg.n_steps) and ls.ir < n_rec and (
+    ls.t_stop = cfg.t0 + step * cfg.dt
+    if (ls.code != COMPLETED or step == cfg.n_steps) and ls.ir < rec.shape[0] and (
             ls.ir == 0 or rec[ls.ir - 1].t < ls.t_stop):
         c0 = math.cos(cfg.omega * ls.t_stop)
         s0 = math.sin(cfg.omega * ls.t_stop)
