@@ -34,6 +34,7 @@ from mmcsim.sim.kernel import (
     _record,
     _sample_and_control,
     end_chunk,
+    step_rotation,
 )
 
 #: Runs per batch: the lanes of the structure of arrays (a compile-time constant; 8 doubles
@@ -355,16 +356,7 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
     X[_x(R_SEG, 1)] = -math.inf
     while step < stop and live != 0:
         t = cfg.t0 + step * dt
-        if n_ctrl == 0:
-            c0 = math.cos(cfg.omega * t)
-            s0 = math.sin(cfg.omega * t)
-        else:
-            c0 = c2
-            s0 = s2
-        c1 = c0 * ch - s0 * sh
-        s1 = s0 * ch + c0 * sh
-        c2 = c1 * ch - s1 * sh
-        s2 = s1 * ch + c1 * sh
+        c0, s0, c1, s1, c2, s2 = step_rotation(n_ctrl == 0, cfg.omega * t, c2, s2, ch, sh)
         _grid(X, R_G0, scheds, lss, t, c0, s0, live)
         sampled = n_ctrl == 0
         # 1. sample, control, hold (lane by lane, the scalar kernels)

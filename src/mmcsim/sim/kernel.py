@@ -127,6 +127,43 @@ def _sample_and_control(ls, plant, ctrl, t, ug, delay):
         ls.cause = int(ls.out.cause)
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def step_rotation(exact, wt, c, s, ch, sh):
+    """e^{j omega t} at t, t + dt/2 and t + dt of a step, as (cos, sin) pairs.
+
+    At t: exact (``cos(wt)``, ``sin(wt)``) when ``exact`` (a controller sample), else the
+    rotation ``(c, s)`` carried from the last step; then rotated by omega dt/2 twice
+    (``ch``, ``sh`` = cos and sin of omega dt/2).
+
+    Parameters
+    ----------
+    exact : bool
+        Compute the rotation at t exactly.
+    wt : float
+        omega t in rad.
+    c, s : float
+        The rotation carried to t.
+    ch, sh : float
+        cos and sin of omega dt / 2.
+
+    Returns
+    -------
+    tuple of 6 float
+        ``c0, s0`` at t, ``c1, s1`` at t + dt/2, ``c2, s2`` at t + dt.
+    """
+    if exact:
+        c0 = math.cos(wt)
+        s0 = math.sin(wt)
+    else:
+        c0 = c
+        s0 = s
+    c1 = c0 * ch - s0 * sh  # e^{j omega (t + dt/2)}
+    s1 = s0 * ch + c0 * sh
+    c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
+    s2 = s1 * ch + c1 * sh
+    return c0, s0, c1, s1, c2, s2
+
+
 @njit(cache=True, _nrt=False)
 def _record(row, ls, plant, t, ug, measured):
     # v_max, v_min: the extremes since the previous row (held from every controller sample),
@@ -200,16 +237,7 @@ def run_loop(cfg, plant, ctrl, sched, rec, ls, stop):
     s2 = ls.rot[1]
     while step < stop:
         t = cfg.t0 + step * dt
-        if n_ctrl == 0:
-            c0 = math.cos(cfg.omega * t)
-            s0 = math.sin(cfg.omega * t)
-        else:
-            c0 = c2
-            s0 = s2
-        c1 = c0 * ch - s0 * sh  # e^{j omega (t + dt/2)}
-        s1 = s0 * ch + c0 * sh
-        c2 = c1 * ch - s1 * sh  # e^{j omega (t + dt)}
-        s2 = s1 * ch + c1 * sh
+        c0, s0, c1, s1, c2, s2 = step_rotation(n_ctrl == 0, cfg.omega * t, c2, s2, ch, sh)
         grid_voltage_abc_cached(sched, t, c0, s0, ls.ug_cache, ls.ug0)
         sampled = n_ctrl == 0
         # 1. sample, control, hold
