@@ -306,10 +306,12 @@ def _finish(cfg, plant, sched, rec, ls, X, k, step, c2, s2):
     """Close lane ``k`` at ``step``.
 
     Its state goes into its plant record, its loop state is left as
-    :func:`~mmcsim.sim.kernel.run_loop` leaves it, and a run that ends records its last row.
+    :func:`~mmcsim.sim.kernel.run_loop` leaves it, a run that ends records its last row, and
+    the lane computes zeros from then on (:func:`_retire`).
     """
     _to_plant(X, k, plant.st[0])
     end_chunk(cfg, plant, sched, rec, ls, step, c2, s2)
+    _retire(X, k)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
@@ -384,7 +386,6 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
                         ls.ir += 1
                 if ls.code != COMPLETED:
                     _finish(cfg, plants[k], scheds[k], recs[k], ls, X, k, step, c2, s2)
-                    _retire(X, k)
                     live &= ~(1 << k)
             if live == 0:
                 break
@@ -402,7 +403,6 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
                 ls = lss[k]
                 ls.code = BOUND_VIOLATED  # the state that broke is the one at t + dt
                 _finish(cfg, plants[k], scheds[k], recs[k], ls, X, k, step, c2, s2)
-                _retire(X, k)
                 live &= ~(1 << k)
     for k in range(n_lanes):
         if (live >> k) & 1 == 1:
