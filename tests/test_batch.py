@@ -131,7 +131,8 @@ def test_a_failing_batch_runs_its_runs_alone(monkeypatch):
 
 
 def test_lanes_of_different_converters_delay_and_start(mixed):
-    """Lanes with other parameters, no computation delay, a start between two samples."""
+    """Lanes with other parameters, limiters and update rates, no computation delay, a start
+    between two samples."""
     from mmcsim.sim.engine import run_prefix
 
     base = mixed[0]
@@ -139,7 +140,10 @@ def test_lanes_of_different_converters_delay_and_start(mixed):
                                          L_dc=0.01))
     earthed = replace(base, params=replace(base.params, neutral="earthed"),
                       control=replace(base.control, method=0))
-    runs = [base, other, earthed, mixed[5]]
+    # the limits outside the lanes' vector kernel (the fixed limit), and every third sample
+    fixed = replace(mixed[2], control=replace(mixed[2].control, limiter="fixed"))
+    every3 = replace(mixed[1], control=replace(mixed[1].control, refcalc_every=3))
+    runs = [base, other, earthed, mixed[5], fixed, every3]
     singles = [alone(kwargs(sc)) for sc in runs]
     starts = [prepare_run(**kwargs(sc)) for sc in runs]
     assert len({batch_key(s) for s in starts}) == 1
