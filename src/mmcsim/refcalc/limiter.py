@@ -382,12 +382,19 @@ def phase_headroom(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k, cst):
     headroom)`` of the phase, ``out[k]``, ``out[3 + k]``, ``out[6 + k]``, ``out[9 + k]`` of
     :func:`ac_headroom`.
     """
+    Ud, Is, idc, u0, E_u, E_l = phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k)
+    return _phase_headroom(Ud, Is, idc, u0, E_u, E_l, cst)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k):
+    """Phase ``k``'s sanitised inputs of :func:`_phase_headroom` (:func:`phase_headroom`'s)."""
     Ud = phase_phasor(_sc(Ud_p), _sc(Ud_n), k)
     U_z = _sc(U_z)
     # the zero-sequence voltage shifts every phase's (one mechanism)
     Ud = Ud + U_z if U_z != 0.0 else Ud
     Is = phase_phasor(_sc(Is_p), _sc(Is_n), k)
-    return _phase_headroom(Ud, Is, _sf(idc), _sf(U0), _sf(E_u), _sf(E_l), cst)
+    return Ud, Is, _sf(idc), _sf(U0), _sf(E_u), _sf(E_l)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
@@ -430,7 +437,7 @@ def _phase_headroom(Ud, Is, idc, u0, E_u, E_l, cst):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
+def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j, work=None):
     r"""Allowed RMS AC additive current per phase (scalar numba kernel, no allocation, no NaN).
 
     Parameters
@@ -456,6 +463,9 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
         Fundamental zero-sequence differential voltage (RMS phasor, same frame) added to every
         phase's :math:`u_{diff}^*` (a method's, ``mmcsim.methods``): each phase's differential
         voltage :math:`U_d` below is :math:`U_d^k + U_z`. Default 0.
+    work : ndarray of float64, shape (>= :data:`HEAD_WORK_SIZE`,), optional
+        Scratch: with it the three phases run side by side in vector instructions (the same
+        code, the same bits; about half the time), without it one after the other.
 
     Notes
     -----
@@ -486,13 +496,64 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
       - |P_{2,0}|/(2\omega) \ge |I|\,(\sqrt2|U_h|/\omega + |U_d|/(2\omega))`.
     """
     cst = headroom_constants(par)
-    for k in range(3):
-        best, code, hv, he = phase_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0, E_arm[k],
-                                            E_arm[k + 3], U_z, k, cst)
-        out[k] = best
-        out[3 + k] = float(code)
-        out[6 + k] = hv
-        out[9 + k] = he
+    if work is None:
+        for k in range(3):
+            best, code, hv, he = phase_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0, E_arm[k],
+                                                E_arm[k + 3], U_z, k, cst)
+            out[k] = best
+            out[3 + k] = float(code)
+            out[6 + k] = hv
+            out[9 + k] = he
+    else:
+        # the three phases side by side in the lanes of work (vector instructions)
+        for k in range(3):
+            Ud, Is, idc, u0, E_u, E_l = phase_inputs(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0,
+                                                     E_arm[k], E_arm[k + 3], U_z, k)
+            _put(work, 0, k, Ud.real)
+            _put(work, 1, k, Ud.imag)
+            _put(work, 2, k, Is.real)
+            _put(work, 3, k, Is.imag)
+            _put(work, 4, k, idc)
+            _put(work, 5, k, u0)
+            _put(work, 6, k, E_u)
+            _put(work, 7, k, E_l)
+        _phase_lanes(work, cst)
+        for k in range(3):
+            out[k] = work[_w(8, k)]
+            out[3 + k] = work[_w(9, k)]
+            out[6 + k] = work[_w(10, k)]
+            out[9 + k] = work[_w(11, k)]
+
+
+#: Phases side by side in :func:`ac_headroom`'s ``work`` (lanes of a vector register; the
+#: fourth is padding).
+_PL = 4
+#: Size of :func:`ac_headroom`'s ``work``: 12 rows of :data:`_PL` lanes (inputs 0-7, out 8-11).
+HEAD_WORK_SIZE = 12 * _PL
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _w(r, k):
+    """Index of row ``r``, lane ``k`` of ``work`` (unsigned: no negative-index wraparound)."""
+    return np.uint64(r * _PL + k)
+
+
+@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+def _put(work, r, k, x):
+    work[_w(r, k)] = x
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _phase_lanes(work, cst):
+    """:func:`_phase_headroom` of the phases in the lanes of ``work`` (one vector loop)."""
+    for k in range(_PL):
+        best, code, hv, he = _phase_headroom(
+            complex(work[_w(0, k)], work[_w(1, k)]), complex(work[_w(2, k)], work[_w(3, k)]),
+            work[_w(4, k)], work[_w(5, k)], work[_w(6, k)], work[_w(7, k)], cst)
+        work[_w(8, k)] = best
+        work[_w(9, k)] = float(code)
+        work[_w(10, k)] = hv
+        work[_w(11, k)] = he
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
