@@ -46,8 +46,16 @@ def same_run(a_start, a, b_start, b):
     assert a.attrs["extremes"] == b.attrs["extremes"]
     for f in ("i_arm", "v_sum", "m", "u_arm", "S", "q"):
         assert a_start.plant.st[0][f].tobytes() == b_start.plant.st[0][f].tobytes(), f
-    assert a_start.ctrl.st.tobytes() == b_start.ctrl.st.tobytes()
+    assert state_bytes(a_start.ctrl.st) == state_bytes(b_start.ctrl.st)
     assert a_start.ctrl.m_state.tobytes() == b_start.ctrl.m_state.tobytes()
+
+
+def state_bytes(st):
+    """The controller state but the limiter's scratch (the single run's phases side by side,
+    written in full before each use; the batch has its own)."""
+    st = st.copy()
+    st["refcalc"]["head_work"] = 0.0
+    return st.tobytes()
 
 
 @pytest.fixture(scope="module")

@@ -576,7 +576,7 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
     """
     mid = controller_front(cs, cp, frt, meas, t, out, m_out)
     if mid[0]:
-        current_limits(cs, cp, out, mid)
+        _current_limits(cs, cp, out, mid)
     controller_back(cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out, mid)
 
 
@@ -588,6 +588,13 @@ def controller_front(cs, cp, frt, meas, t, out, m_out):
     outer-rate sample, the U_diff^0DC bound. A batch of runs computes the limits of all its
     lanes at once between :func:`controller_front` and :func:`controller_back`
     (:mod:`mmcsim.sim.batch_kernel`); :func:`controller_step` runs the three in a row.
+
+    Parameters
+    ----------
+    cs, cp, frt, meas, t, out
+        As for :func:`controller_step`.
+    m_out : record
+        The reference method's output of its last update (its ``U_z``).
 
     Returns
     -------
@@ -627,20 +634,20 @@ def controller_front(cs, cp, frt, meas, t, out, m_out):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def current_limits(cs, cp, out, mid):
+def _current_limits(cs, cp, out, mid):
     """The allowed AC additive current of each phase at an outer-rate sample.
 
-    :func:`mmcsim.control.reference.ac_current_limits` on the inputs :func:`limit_inputs`
+    :func:`mmcsim.control.reference.ac_current_limits` on the inputs :func:`_limit_inputs`
     takes from ``mid``.
     """
-    Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = limit_inputs(cs, out,
+    Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = _limit_inputs(cs, out,
                                                                                   mid)
     ac_current_limits(cs.refcalc, cp.refcalc, cp.lim_par, Ud_p, Ud_n, Is_p, Is_n, I_dc, U0,
                       Et_f, Eab_f, Eac_f, E_ul_f, U_z)
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def limit_inputs(cs, out, mid):
+def _limit_inputs(cs, out, mid):
     """What the limits of the AC additive current take, from :func:`controller_front`'s ``mid``.
 
     Returns
@@ -659,7 +666,14 @@ def controller_back(cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out, m
     """The blocks of :func:`controller_step` after the limits of the AC additive current.
 
     The reference method and U_diff^0DC (at an outer-rate sample), the additive current
-    control, the arm references and the protection; ``mid`` is :func:`controller_front`'s.
+    control, the arm references and the protection.
+
+    Parameters
+    ----------
+    cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out
+        As for :func:`controller_step`.
+    mid : tuple
+        :func:`controller_front`'s return value of this sample.
     """
     (outer, U_z, ej, omega, Ug_p, Ug_n, Is_p, Is_n, Ud_p, Ud_n, Ud_0, Et_f, Eab_f, Eac_f,
      P_t, P_ab, P_ac) = mid

@@ -297,6 +297,11 @@ def control_front(c, meas, t, out):
     sample as :func:`control_step`; a batch of runs computes the limits of its lanes together
     (:mod:`mmcsim.sim.batch_kernel`). The open loop runs whole here.
 
+    Parameters
+    ----------
+    c, meas, t, out
+        As for :func:`control_step`.
+
     Returns
     -------
     tuple
@@ -310,7 +315,15 @@ def control_front(c, meas, t, out):
 
 @njit(cache=True, inline="always", _nrt=False)
 def control_back(c, meas, t, out, mid):
-    """The rest of :func:`control_step` after :func:`control_front` and the limits."""
+    """The rest of :func:`control_step` after :func:`control_front` and the limits.
+
+    Parameters
+    ----------
+    c, meas, t, out
+        As for :func:`control_step`.
+    mid : tuple
+        :func:`control_front`'s return value of this sample.
+    """
     if c.kind != OPENLOOP:
         controller_back(c.st[0], c.par[0], meas, t, out, c.method, c.m_in[0], c.m_par,
                         c.m_state, c.m_out[0], mid)

@@ -376,18 +376,33 @@ def _arm_headroom(s, Ebar, Ud, Is, idc, u0, aUd, aIa, ZI, i_cap, cst, best, code
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def phase_headroom(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k, cst):
-    """Phase ``k`` of :func:`ac_headroom` (its arguments, the phase's I_dc and arm energies).
+    """Phase ``k`` of :func:`ac_headroom`.
 
-    ``cst`` is :func:`headroom_constants`. Returns ``(I_max, code, voltage headroom, energy
-    headroom)`` of the phase, ``out[k]``, ``out[3 + k]``, ``out[6 + k]``, ``out[9 + k]`` of
-    :func:`ac_headroom`.
+    Parameters
+    ----------
+    Ud_p, Ud_n, Is_p, Is_n, U0, U_z
+        As for :func:`ac_headroom`.
+    idc : float
+        The phase's DC additive current (A).
+    E_u, E_l : float
+        Its upper and lower mean arm energies (J).
+    k : int
+        The phase, 0 (a), 1 (b) or 2 (c).
+    cst : tuple
+        :func:`headroom_constants` of the parameter vector.
+
+    Returns
+    -------
+    tuple
+        ``(I_max, code, voltage headroom, energy headroom)`` of the phase: ``out[k]``,
+        ``out[3 + k]``, ``out[6 + k]``, ``out[9 + k]`` of :func:`ac_headroom`.
     """
-    Ud, Is, idc, u0, E_u, E_l = phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k)
+    Ud, Is, idc, u0, E_u, E_l = _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k)
     return _phase_headroom(Ud, Is, idc, u0, E_u, E_l, cst)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k):
+def _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k):
     """Phase ``k``'s sanitised inputs of :func:`_phase_headroom` (:func:`phase_headroom`'s)."""
     Ud = phase_phasor(_sc(Ud_p), _sc(Ud_n), k)
     U_z = _sc(U_z)
@@ -507,7 +522,7 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j, work=
     else:
         # the three phases side by side in the lanes of work (vector instructions)
         for k in range(3):
-            Ud, Is, idc, u0, E_u, E_l = phase_inputs(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0,
+            Ud, Is, idc, u0, E_u, E_l = _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0,
                                                      E_arm[k], E_arm[k + 3], U_z, k)
             _put(work, 0, k, Ud.real)
             _put(work, 1, k, Ud.imag)

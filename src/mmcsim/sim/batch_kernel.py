@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from mmcsim._jitcache import invalidate_stale
-from mmcsim.control.controller import current_limits, limit_inputs
+from mmcsim.control.controller import _current_limits, _limit_inputs
 from mmcsim.control.interface import control_back, control_front
 from mmcsim.faults.schedule import grid_segment_to_cache
 from mmcsim.refcalc.limiter import arm_mean_energies, headroom_constants, phase_headroom
@@ -299,7 +299,7 @@ def _integrate(X, scheds, lss, t, dt, c1, s1, c2, s2, live):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def load_limits(X, k, ctrl):
+def _load_limits(X, k, ctrl):
     """Lane ``k``'s limiter constants (:func:`~mmcsim.refcalc.limiter.headroom_constants`).
 
     Every value is written, also for a lane whose controller has no limiter (the open loop:
@@ -425,7 +425,7 @@ def _sample_front(X, k, ls, plant, ctrl, t):
     if mid[0]:
         cs = ctrl.st[0]
         if ctrl.par[0].refcalc.headroom == 1:
-            Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = limit_inputs(
+            Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = _limit_inputs(
                 cs, ls.out, mid)
             E = cs.refcalc.E_bar
             arm_mean_energies(Et_f, Eab_f, Eac_f, E_ul_f, E)
@@ -441,7 +441,7 @@ def _sample_front(X, k, ls, plant, ctrl, t):
             _put_z(X, R_HI + 18, k, U_z)
             vector = True
         else:
-            current_limits(cs, ctrl.par[0], ls.out, mid)
+            _current_limits(cs, ctrl.par[0], ls.out, mid)
     X[_x(R_HON, k)] = 1.0 if vector else 0.0
     return vector
 
@@ -515,7 +515,7 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
     s2 = lss[0].rot[1]
     live = (1 << n_lanes) - 1  # bit k: lane k runs
     for k in range(n_lanes):
-        load_limits(X, k, ctrls[k])
+        _load_limits(X, k, ctrls[k])
     for k in range(n_lanes, LANES):
         _retire(X, k)
     X[_x(R_SEG, 0)] = math.inf  # empty: the first grid evaluation checks every lane
