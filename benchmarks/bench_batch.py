@@ -10,8 +10,8 @@ share alone: eight copies of one run). Every batched
 run is checked to give the bits of its run alone. Writes ``benchmarks/results/batch.json``.
 
 ``--asm`` instead counts the packed (vector) and scalar double-precision arithmetic instructions
-in the machine code of the batch's plant kernels (``_plant_step``, ``_insert``) and of its
-limiter (``_limits``), compiled afresh for this CPU: the check that LLVM vectorised them.
+in the machine code of the batch's plant kernels (``_plant_step``, ``_insert``), compiled afresh
+for this CPU: the check that LLVM vectorised them.
 
 Usage::
 
@@ -73,7 +73,7 @@ def starts(scs: list, openloop) -> list:
 
 
 def count_vector_ops() -> dict:
-    """Packed and scalar double arithmetic instructions of the batch's vector kernels."""
+    """Packed and scalar double arithmetic instructions of the batch's plant kernels."""
     import re
 
     import numpy as np
@@ -83,11 +83,11 @@ def count_vector_ops() -> dict:
 
     X = np.zeros(bk.ROWS * bk.LANES)
     out = {}
-    for name, args in (("_plant_step", (X, 2e-5)), ("_insert", (X,)), ("_limits", (X,))):
+    for name, args in (("_plant_step", (X, 2e-5)), ("_insert", (X,))):
         f = njit(_nrt=False, error_model="numpy")(getattr(bk, name).py_func)  # not cached
         f(*args)
         asm = next(iter(f.inspect_asm().values()))
-        ops = re.findall(r"\bv(?:add|sub|mul|div|sqrt)(pd|sd)\b[^\n]*?%([xyz]mm)", asm)
+        ops = re.findall(r"\bv(?:add|sub|mul|div)(pd|sd)\b[^\n]*?%([xyz]mm)", asm)
         out[name] = {"packed_zmm": sum(1 for k, r in ops if k == "pd" and r == "zmm"),
                      "packed_other": sum(1 for k, r in ops if k == "pd" and r != "zmm"),
                      "scalar": sum(1 for k, _ in ops if k == "sd")}
@@ -105,7 +105,7 @@ def main() -> None:
     if args.asm:
         for name, c in count_vector_ops().items():
             print(f"{name}: {c['packed_zmm']} packed (zmm), {c['packed_other']} packed "
-                  f"(xmm/ymm), {c['scalar']} scalar double add/sub/mul/div/sqrt")
+                  f"(xmm/ymm), {c['scalar']} scalar double add/sub/mul/div")
         return
     scs = scenarios(args.method, args.controller == "paper")
     openloop = None

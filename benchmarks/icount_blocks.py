@@ -321,8 +321,7 @@ def d_headroom(K, cs, cp, Ud_p, Ud_n, Is_p, Is_n, I_dc, Et, Eab, Eac, Eul):
     hd = cs.refcalc.head
     for k in range(K):
         arm_mean_energies(Et + 1e-9 * k, Eab, Eac, Eul, cs.refcalc.E_bar)
-        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.U0.U0, cs.refcalc.E_bar, cp.lim_par, hd,
-                    0j, cs.refcalc.head_work)
+        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, cs.U0.U0, cs.refcalc.E_bar, cp.lim_par, hd)
     return hd[0]
 
 

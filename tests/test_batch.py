@@ -46,16 +46,8 @@ def same_run(a_start, a, b_start, b):
     assert a.attrs["extremes"] == b.attrs["extremes"]
     for f in ("i_arm", "v_sum", "m", "u_arm", "S", "q"):
         assert a_start.plant.st[0][f].tobytes() == b_start.plant.st[0][f].tobytes(), f
-    assert state_bytes(a_start.ctrl.st) == state_bytes(b_start.ctrl.st)
+    assert a_start.ctrl.st.tobytes() == b_start.ctrl.st.tobytes()
     assert a_start.ctrl.m_state.tobytes() == b_start.ctrl.m_state.tobytes()
-
-
-def state_bytes(st):
-    """The controller state but the limiter's scratch (the single run's phases side by side,
-    written in full before each use; the batch has its own)."""
-    st = st.copy()
-    st["refcalc"]["head_work"] = 0.0
-    return st.tobytes()
 
 
 @pytest.fixture(scope="module")
@@ -139,8 +131,7 @@ def test_a_failing_batch_runs_its_runs_alone(monkeypatch):
 
 
 def test_lanes_of_different_converters_delay_and_start(mixed):
-    """Lanes with other parameters, limiters and update rates, no computation delay, a start
-    between two samples."""
+    """Lanes with other parameters, no computation delay, a start between two samples."""
     from mmcsim.sim.engine import run_prefix
 
     base = mixed[0]
@@ -148,10 +139,7 @@ def test_lanes_of_different_converters_delay_and_start(mixed):
                                          L_dc=0.01))
     earthed = replace(base, params=replace(base.params, neutral="earthed"),
                       control=replace(base.control, method=0))
-    # the limits outside the lanes' vector kernel (the fixed limit), and every third sample
-    fixed = replace(mixed[2], control=replace(mixed[2].control, limiter="fixed"))
-    every3 = replace(mixed[1], control=replace(mixed[1].control, refcalc_every=3))
-    runs = [base, other, earthed, mixed[5], fixed, every3]
+    runs = [base, other, earthed, mixed[5]]
     singles = [alone(kwargs(sc)) for sc in runs]
     starts = [prepare_run(**kwargs(sc)) for sc in runs]
     assert len({batch_key(s) for s in starts}) == 1

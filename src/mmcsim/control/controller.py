@@ -574,35 +574,6 @@ def controller_step(cs, cp, frt, meas, t, out, method, m_in, m_par, m_state, m_o
     m_par, m_state : ndarray
         Its constants and its persistent state.
     """
-    mid = controller_front(cs, cp, frt, meas, t, out, m_out)
-    if mid[0]:
-        _current_limits(cs, cp, out, mid)
-    controller_back(cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out, mid)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def controller_front(cs, cp, frt, meas, t, out, m_out):
-    """The blocks of :func:`controller_step` before the limits of the AC additive current.
-
-    The grid side, the energy loops, the DC additive current references and, at an
-    outer-rate sample, the U_diff^0DC bound. A batch of runs computes the limits of all its
-    lanes at once between :func:`controller_front` and :func:`controller_back`
-    (:mod:`mmcsim.sim.batch_kernel`); :func:`controller_step` runs the three in a row.
-
-    Parameters
-    ----------
-    cs, cp, frt, meas, t, out
-        As for :func:`controller_step`.
-    m_out : record
-        The reference method's output of its last update (its ``U_z``).
-
-    Returns
-    -------
-    tuple
-        ``(outer, U_z, e^{j theta}, omega, U_g+, U_g-, I_s+, I_s-, U_diff+, U_diff-, U_diff0,
-        E_t,f, E_a->b,f, E_a->c,f, P_t*, P_a->b*, P_a->c*)``: whether this sample updates the
-        references, the zero-sequence U_z it uses, and the signals the later blocks take.
-    """
     sig = out.sig
     u_diff = sig.u_diff_ref
     I_dc = sig.I_dc_ref
@@ -623,65 +594,12 @@ def controller_front(cs, cp, frt, meas, t, out, m_out):
     dc_additive_current_references(cp.U_dc, Ud_p, Ud_n, Ud_0, Is_p, Is_n, P_t, P_ab, P_ac,
                                    sig.P_ac_f, I_dc)
 
-    # AC additive current references and U_diff^0DC, at the outer rate: the U_diff^0DC bound
-    outer = outer_rate_sample(cs.refcalc, cp.refcalc)
-    U_z = 0.0j
-    if outer:
+    # AC additive current references and U_diff^0DC, at the outer rate
+    if outer_rate_sample(cs.refcalc, cp.refcalc):
         U_z = held_zero_sequence(cp.refcalc, m_out)
         udiff0_limit(cs.U0, cp.U0, cp.U_dc, meas.v_sum, Ud_p, Ud_n, U_z)
-    return (outer, U_z, ej, omega, Ug_p, Ug_n, Is_p, Is_n, Ud_p, Ud_n, Ud_0, Et_f, Eab_f,
-            Eac_f, P_t, P_ab, P_ac)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _current_limits(cs, cp, out, mid):
-    """The allowed AC additive current of each phase at an outer-rate sample.
-
-    :func:`mmcsim.control.reference.ac_current_limits` on the inputs :func:`_limit_inputs`
-    takes from ``mid``.
-    """
-    Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = _limit_inputs(cs, out,
-                                                                                  mid)
-    ac_current_limits(cs.refcalc, cp.refcalc, cp.lim_par, Ud_p, Ud_n, Is_p, Is_n, I_dc, U0,
-                      Et_f, Eab_f, Eac_f, E_ul_f, U_z)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _limit_inputs(cs, out, mid):
-    """What the limits of the AC additive current take, from :func:`controller_front`'s ``mid``.
-
-    Returns
-    -------
-    tuple
-        ``(U_diff+, U_diff-, I_s+, I_s-, I_sum^kDC* (3,), U_diff^0DC applied, E_t,f,
-        E_a->b,f, E_a->c,f, E_u->l,f (3,), U_z)``.
-    """
-    sig = out.sig
-    return (mid[8], mid[9], mid[6], mid[7], sig.I_dc_ref, cs.U0.U0, mid[11], mid[12], mid[13],
-            sig.E_ul_f, mid[1])
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def controller_back(cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out, mid):
-    """The blocks of :func:`controller_step` after the limits of the AC additive current.
-
-    The reference method and U_diff^0DC (at an outer-rate sample), the additive current
-    control, the arm references and the protection.
-
-    Parameters
-    ----------
-    cs, cp, meas, t, out, method, m_in, m_par, m_state, m_out
-        As for :func:`controller_step`.
-    mid : tuple
-        :func:`controller_front`'s return value of this sample.
-    """
-    (outer, U_z, ej, omega, Ug_p, Ug_n, Is_p, Is_n, Ud_p, Ud_n, Ud_0, Et_f, Eab_f, Eac_f,
-     P_t, P_ab, P_ac) = mid
-    sig = out.sig
-    u_diff = sig.u_diff_ref
-    I_dc = sig.I_dc_ref
-    P_ul = sig.P_ul_ref
-    if outer:
+        ac_current_limits(cs.refcalc, cp.refcalc, cp.lim_par, Ud_p, Ud_n, Is_p, Is_n, I_dc,
+                          cs.U0.U0, Et_f, Eab_f, Eac_f, sig.E_ul_f, U_z)
         method_input(m_in, m_out, cs, cp, meas.v_sum, Ug_p, Ug_n, Ud_p, Ud_n, Ud_0, Is_p, Is_n,
                      P_t, P_ab, P_ac, P_ul, I_dc, omega, t)
         reference_method(cs.refcalc, cp.refcalc, cp.U0, method, m_in, m_par, m_state, m_out,

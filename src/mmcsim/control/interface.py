@@ -26,8 +26,6 @@ from mmcsim.control.controller import (
     CONTROLLER_PARAMS,
     CONTROLLER_STATE,
     ControlConfig,
-    controller_back,
-    controller_front,
     controller_initial_state,
     controller_params,
     controller_step,
@@ -282,48 +280,3 @@ def control_step(c, meas, t, out):
     else:
         controller_step(c.st[0], c.par[0], c.frt, meas, t, out, c.method, c.m_in[0], c.m_par,
                         c.m_state, c.m_out[0])
-
-
-#: What :func:`control_front` returns for the open loop (the types of
-#: :func:`~mmcsim.control.controller.controller_front`'s tuple; no outer-rate update).
-_NO_MID = (False, 0j, 0j, 0.0, 0j, 0j, 0j, 0j, 0j, 0j, 0j, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def control_front(c, meas, t, out):
-    """:func:`control_step` up to the limits of the AC additive current.
-
-    With :func:`control_back` after it (and the limits between, when ``mid[0]``), the same
-    sample as :func:`control_step`; a batch of runs computes the limits of its lanes together
-    (:mod:`mmcsim.sim.batch_kernel`). The open loop runs whole here.
-
-    Parameters
-    ----------
-    c, meas, t, out
-        As for :func:`control_step`.
-
-    Returns
-    -------
-    tuple
-        :func:`mmcsim.control.controller.controller_front`'s ``mid``.
-    """
-    if c.kind == OPENLOOP:
-        openloop_step(c.ol, meas, t, out)
-        return _NO_MID
-    return controller_front(c.st[0], c.par[0], c.frt, meas, t, out, c.m_out[0])
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def control_back(c, meas, t, out, mid):
-    """The rest of :func:`control_step` after :func:`control_front` and the limits.
-
-    Parameters
-    ----------
-    c, meas, t, out
-        As for :func:`control_step`.
-    mid : tuple
-        :func:`control_front`'s return value of this sample.
-    """
-    if c.kind != OPENLOOP:
-        controller_back(c.st[0], c.par[0], meas, t, out, c.method, c.m_in[0], c.m_par,
-                        c.m_state, c.m_out[0], mid)

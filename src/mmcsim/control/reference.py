@@ -34,12 +34,7 @@ from mmcsim.control.blocks import block_array
 from mmcsim.control.pi import PI_PAR_SIZE, PI_STATE_SIZE, pi_step_lim
 from mmcsim.methods.compiled import call_method_at
 from mmcsim.records import Record, Var
-from mmcsim.refcalc.limiter import (
-    HEAD_OUT_SIZE,
-    HEAD_WORK_SIZE,
-    ac_headroom,
-    arm_mean_energies,
-)
+from mmcsim.refcalc.limiter import HEAD_OUT_SIZE, ac_headroom, arm_mean_energies
 from mmcsim.refcalc.udiff0 import udiff0_bound, udiff0_estimate
 
 _SQ2 = math.sqrt(2.0)
@@ -51,8 +46,6 @@ REFCALC_STATE = Record("reference calculation state", [
     Var("hold", "1", "AC references limited at the last update (holds the vertical PIs)"),
     Var("t_limited", "s", "cumulative time the AC references are limited"),
     Var("E_bar", "J", "scratch: mean arm energies from the filtered energies", (6,)),
-    Var("head_work", "", "scratch of refcalc.limiter.ac_headroom (its three phases side by "
-        "side)", (HEAD_WORK_SIZE,)),
 ], doc="state of the AC additive current reference calculation (the method's own state, "
    "input and output are records of mmcsim.methods)")
 
@@ -187,7 +180,7 @@ def ac_current_limits(st, par, lim_par, Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_t_f,
     hd = st.head
     if par.headroom == 1:
         arm_mean_energies(E_t_f, E_ab_f, E_ac_f, E_ul_f, st.E_bar)
-        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, st.E_bar, lim_par, hd, U_z, st.head_work)
+        ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, st.E_bar, lim_par, hd, U_z)
     else:
         for k in range(3):
             hd[k] = par.I_max

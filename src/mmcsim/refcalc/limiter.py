@@ -255,204 +255,33 @@ def arm_mean_energies(Et_f, Eab_f, Eac_f, Eul_f, E):
     E[5] = 0.5 * (leg2 - Eul_f[2])
 
 
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _fin(x, default):
-    return default if (x != x or not abs(x) < math.inf) else x
+    if x != x or not abs(x) < math.inf:
+        return default
+    return x
 
 
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lin_err(vbar, C, S, Eb):
     """Largest error of v ~ vbar + dE/(C vbar) over an energy swing of amplitude S (V, >= 0).
 
     At the bottom of the swing: vbar - S/(C vbar) - sqrt(vbar^2 - 2S/C); if the swing reaches
-    zero energy the whole linear value counts as error. (Selects, no branches: see
-    :func:`_phase_headroom`.)
+    zero energy the whole linear value counts as error.
     """
+    if not S > 0.0:
+        return 0.0
     lin = vbar - S / (C * vbar)
     r = vbar * vbar - 2.0 * S / C
     ex = math.sqrt(r) if r > 0.0 else 0.0
     e = lin - ex
-    e = max(e, vbar) if S >= Eb else e
-    e = e if e > 0.0 else 0.0
-    return e if S > 0.0 else 0.0
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def headroom_constants(par):
-    """The constants of :func:`ac_headroom` from its parameter vector (one place).
-
-    Parameters
-    ----------
-    par : ndarray of float64
-        :func:`headroom_params`.
-
-    Returns
-    -------
-    tuple
-        ``(U_dc, C_arm, omega, Z, |Z|, I_rms, I_pk, E_lo, E_hi, m_v, vbar_ref, E_floor,
-        E_b,ref, 1/(omega C vbar_ref), 1/omega, 1/(2 omega))``: ``vbar_ref`` the capacitor
-        voltage at the energy reference (0 without one), ``E_floor`` the floor of the mean arm
-        energy (guards the square root and divisions; J), ``E_b,ref`` the energy at
-        ``vbar_ref``.
-    """
-    C = par[LP_CARM]
-    w = par[LP_OMEGA]
-    Z = complex(par[LP_Z_RE], par[LP_Z_IM])
-    E_ref = par[LP_E_REF]
-    vref = math.sqrt(2.0 * max(E_ref, 0.0) / C)
-    Emin_pos = 1e-6 * (E_ref if E_ref > 0.0 else max(abs(par[LP_E_LO]), 1.0))
-    # with an energy reference the top constraint's vbar is the same for all six arms
-    Eb_ref = 0.5 * C * vref * vref
-    inv_wcv_ref = 1.0 / (w * C * vref) if vref > 0.0 else 0.0
-    return (par[LP_UDC], C, w, Z, abs(Z), par[LP_I_RMS], par[LP_I_PK], par[LP_E_LO],
-            par[LP_E_HI], par[LP_MV], vref, Emin_pos, Eb_ref, inv_wcv_ref, 1.0 / w, 0.5 / w)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _take(best, code, h, d, cc):
-    """The tighter of the current limit and the constraint (headroom h, sensitivity d)."""
-    lim = h / d if d > 0.0 else (CLIP if h >= 0.0 else 0.0)
-    lim = _fin(lim, 0.0)
-    tighter = lim < best
-    return (lim if tighter else best), (cc if tighter else code)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _arm_headroom(s, Ebar, Ud, Is, idc, u0, aUd, aIa, ZI, i_cap, cst, best, code):
-    """One arm (``s`` = +1 upper, -1 lower) of :func:`_phase_headroom`.
-
-    The voltage and energy constraints tighten ``best`` (binding code ``code``); also returned:
-    the arm's voltage and energy headroom with no AC additive current.
-    """
-    (Udc, C, w, Z, absZ, Irms, Ipk, Elo, Ehi, mv, vref, Emin_pos, Eb_ref, inv_wcv_ref,
-     inv_w, inv_2w) = cst
-    Ebar = Emin_pos if Ebar < Emin_pos else Ebar
-    # top headroom at the energy reference (see headroom_params, E_ref)
-    vb = math.sqrt(2.0 * Ebar / C)
-    vbar = vref if vref > 0.0 else vb
-    Eb_top = Eb_ref if vref > 0.0 else 0.5 * C * vb * vb
-    inv_wcv = inv_wcv_ref if vref > 0.0 else 1.0 / (w * C * vb)
-    Uh = 0.5 * Udc - s * u0
-    Ua = s * Ud  # AC arm voltage phasor is -(s U_d + Z I)
-    Ia = 0.5 * s * Is  # AC arm current phasor is s I_s/2 + I
-    # power phasors (u = Uh - sqrt2 Re(...), i = I_dc + sqrt2 Re(...)):
-    # 50 Hz P1 = Uh (Ia + I) - (Ua + Z I) I_dc, 100 Hz |P2| = |(Ua + Z I)(Ia + I)|
-    P1 = Uh * Ia - Ua * idc
-    UZ = Uh - ZI
-    kP1 = _mag(UZ)
-    aP2 = aUd * aIa
-    kP2 = aUd + absZ * aIa + absZ * i_cap
-    # energy swing amplitude S(I) <= S0 + dS |I|
-    S0 = _SQ2 * _mag(P1) * inv_w + aP2 * inv_2w
-    dS = _SQ2 * kP1 * inv_w + kP2 * inv_2w
-    # top: v(t) - u(t) >= 0 with v linearised about vbar (inv_wcv = 1 / (w C vbar)) ...
-    # X0 = P1 / (j wcv) + Ua, K = (Uh - Z I_dc) / (j wcv) + Z (x / j = -j x)
-    X0 = complex(P1.imag * inv_wcv + Ua.real, Ua.imag - P1.real * inv_wcv)
-    K = complex(UZ.imag * inv_wcv + Z.real, Z.imag - UZ.real * inv_wcv)
-    h_top = vbar - Uh - _SQ2 * _mag(X0) - 0.5 * aP2 * inv_wcv - mv
-    d_top = _SQ2 * _mag(K) + 0.5 * kP2 * inv_wcv
-    # ... minus the largest error of the linearisation over the swing, at its bottom:
-    # delta(S) = vbar - S/(C vbar) - sqrt(vbar^2 - 2S/C) (convex in S, so below the
-    # chord between I = 0 and the linear bound I_lin)
-    dl0 = _lin_err(vbar, C, S0, Eb_top)
-    i_lin = h_top / d_top if d_top > 0.0 else 0.0
-    # the chord only needs to cover the currents that can be allowed
-    i_lin = i_cap if i_lin > i_cap else i_lin
-    dl1 = _lin_err(vbar, C, S0 + dS * i_lin, Eb_top)
-    h_top = h_top - dl0
-    d_top = d_top + (dl1 - dl0) / i_lin if i_lin > 0.0 else d_top
-    # bottom: arm reference against zero
-    h_bot = Uh - _SQ2 * aUd - mv
-    d_bot = _SQ2 * absZ
-    # energy: swing inside [E_lo, E_hi]
-    h_lo = Ebar - Elo - S0
-    h_hi = Ehi - Ebar - S0
-    best, code = _take(best, code, h_top, d_top, BIND_VOLT_TOP)
-    best, code = _take(best, code, h_bot, d_bot, BIND_VOLT_BOT)
-    best, code = _take(best, code, h_lo, dS, BIND_ENERGY_LO)
-    best, code = _take(best, code, h_hi, dS, BIND_ENERGY_HI)
-    return best, code, min(h_top, h_bot), min(h_lo, h_hi)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def phase_headroom(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k, cst):
-    """Phase ``k`` of :func:`ac_headroom`.
-
-    Parameters
-    ----------
-    Ud_p, Ud_n, Is_p, Is_n, U0, U_z
-        As for :func:`ac_headroom`.
-    idc : float
-        The phase's DC additive current (A).
-    E_u, E_l : float
-        Its upper and lower mean arm energies (J).
-    k : int
-        The phase, 0 (a), 1 (b) or 2 (c).
-    cst : tuple
-        :func:`headroom_constants` of the parameter vector.
-
-    Returns
-    -------
-    tuple
-        ``(I_max, code, voltage headroom, energy headroom)`` of the phase: ``out[k]``,
-        ``out[3 + k]``, ``out[6 + k]``, ``out[9 + k]`` of :func:`ac_headroom`.
-    """
-    Ud, Is, idc, u0, E_u, E_l = _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k)
-    return _phase_headroom(Ud, Is, idc, u0, E_u, E_l, cst)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, idc, U0, E_u, E_l, U_z, k):
-    """Phase ``k``'s sanitised inputs of :func:`_phase_headroom` (:func:`phase_headroom`'s)."""
-    Ud = phase_phasor(_sc(Ud_p), _sc(Ud_n), k)
-    U_z = _sc(U_z)
-    # the zero-sequence voltage shifts every phase's (one mechanism)
-    Ud = Ud + U_z if U_z != 0.0 else Ud
-    Is = phase_phasor(_sc(Is_p), _sc(Is_n), k)
-    return Ud, Is, _sf(idc), _sf(U0), _sf(E_u), _sf(E_l)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _phase_headroom(Ud, Is, idc, u0, E_u, E_l, cst):
-    """One phase of :func:`ac_headroom` on sanitised inputs.
-
-    Written with selects and no branch (every value of both sides of a choice is computed
-    and one kept), so that the loop over the lanes of a batch compiles to vector instructions
-    (:mod:`mmcsim.sim.batch_kernel`); the scalar kernel runs the same code.
-
-    Returns
-    -------
-    tuple
-        ``(I_max, code, voltage headroom, energy headroom)`` of the phase.
-    """
-    Irms = cst[5]
-    Ipk = cst[6]
-    aIs = _mag(Is)
-    aUd = _mag(Ud)  # = |Ua| of both arms
-    aIa = 0.5 * aIs  # = |Ia| of both arms
-    ZI = cst[3] * idc
-    # rating: what the grid and DC currents leave in the worst arm (aligned phasors)
-    rr = Irms * Irms - idc * idc
-    best = (math.sqrt(rr) if rr > 0.0 else 0.0) - 0.5 * aIs
-    ip = (Ipk - abs(idc)) / _SQ2 - 0.5 * aIs
-    best = ip if ip < best else best
-    # the rating bound caps |I| in the (small) quadratic terms
-    i_cap = 0.0 if best < 0.0 else best
-    best, code, hv_u, he_u = _arm_headroom(1.0, E_u, Ud, Is, idc, u0, aUd, aIa, ZI, i_cap,
-                                           cst, best, BIND_RATING)
-    best, code, hv_l, he_l = _arm_headroom(-1.0, E_l, Ud, Is, idc, u0, aUd, aIa, ZI, i_cap,
-                                           cst, best, code)
-    hv_min = hv_u if hv_u < CLIP else CLIP
-    hv_min = hv_l if hv_l < hv_min else hv_min
-    he_min = he_u if he_u < CLIP else CLIP
-    he_min = he_l if he_l < he_min else he_min
-    best = best if best > 0.0 else 0.0
-    best = CLIP if best > CLIP else best
-    return best, code, _fin(hv_min, 0.0), _fin(he_min, 0.0)
+    if S >= Eb:
+        e = max(e, vbar)
+    return e if e > 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j, work=None):
+def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j):
     r"""Allowed RMS AC additive current per phase (scalar numba kernel, no allocation, no NaN).
 
     Parameters
@@ -478,9 +307,6 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j, work=
         Fundamental zero-sequence differential voltage (RMS phasor, same frame) added to every
         phase's :math:`u_{diff}^*` (a method's, ``mmcsim.methods``): each phase's differential
         voltage :math:`U_d` below is :math:`U_d^k + U_z`. Default 0.
-    work : ndarray of float64, shape (>= :data:`HEAD_WORK_SIZE`,), optional
-        Scratch: with it the three phases run side by side in vector instructions (the same
-        code, the same bits; about half the time), without it one after the other.
 
     Notes
     -----
@@ -510,65 +336,136 @@ def ac_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, E_arm, par, out, U_z=0j, work=
     - energy: :math:`\min(\bar E - E_{lo}, E_{hi} - \bar E) - \sqrt2|P_{1,0}|/\omega
       - |P_{2,0}|/(2\omega) \ge |I|\,(\sqrt2|U_h|/\omega + |U_d|/(2\omega))`.
     """
-    cst = headroom_constants(par)
-    if work is None:
-        for k in range(3):
-            best, code, hv, he = phase_headroom(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0, E_arm[k],
-                                                E_arm[k + 3], U_z, k, cst)
-            out[k] = best
-            out[3 + k] = float(code)
-            out[6 + k] = hv
-            out[9 + k] = he
-    else:
-        # the three phases side by side in the lanes of work (vector instructions)
-        for k in range(3):
-            Ud, Is, idc, u0, E_u, E_l = _phase_inputs(Ud_p, Ud_n, Is_p, Is_n, I_dc[k], U0,
-                                                     E_arm[k], E_arm[k + 3], U_z, k)
-            _put(work, 0, k, Ud.real)
-            _put(work, 1, k, Ud.imag)
-            _put(work, 2, k, Is.real)
-            _put(work, 3, k, Is.imag)
-            _put(work, 4, k, idc)
-            _put(work, 5, k, u0)
-            _put(work, 6, k, E_u)
-            _put(work, 7, k, E_l)
-        _phase_lanes(work, cst)
-        for k in range(3):
-            out[k] = work[_w(8, k)]
-            out[3 + k] = work[_w(9, k)]
-            out[6 + k] = work[_w(10, k)]
-            out[9 + k] = work[_w(11, k)]
-
-
-#: Phases side by side in :func:`ac_headroom`'s ``work`` (lanes of a vector register; the
-#: fourth is padding).
-_PL = 4
-#: Size of :func:`ac_headroom`'s ``work``: 12 rows of :data:`_PL` lanes (inputs 0-7, out 8-11).
-HEAD_WORK_SIZE = 12 * _PL
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _w(r, k):
-    """Index of row ``r``, lane ``k`` of ``work`` (unsigned: no negative-index wraparound)."""
-    return np.uint64(r * _PL + k)
-
-
-@njit(cache=True, error_model="numpy", inline="always", _nrt=False)
-def _put(work, r, k, x):
-    work[_w(r, k)] = x
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _phase_lanes(work, cst):
-    """:func:`_phase_headroom` of the phases in the lanes of ``work`` (one vector loop)."""
-    for k in range(_PL):
-        best, code, hv, he = _phase_headroom(
-            complex(work[_w(0, k)], work[_w(1, k)]), complex(work[_w(2, k)], work[_w(3, k)]),
-            work[_w(4, k)], work[_w(5, k)], work[_w(6, k)], work[_w(7, k)], cst)
-        work[_w(8, k)] = best
-        work[_w(9, k)] = float(code)
-        work[_w(10, k)] = hv
-        work[_w(11, k)] = he
+    Udc = par[LP_UDC]
+    C = par[LP_CARM]
+    w = par[LP_OMEGA]
+    Z = complex(par[LP_Z_RE], par[LP_Z_IM])
+    Irms = par[LP_I_RMS]
+    Ipk = par[LP_I_PK]
+    Elo = par[LP_E_LO]
+    Ehi = par[LP_E_HI]
+    mv = par[LP_MV]
+    vref = math.sqrt(2.0 * max(par[LP_E_REF], 0.0) / C)
+    Ud_p = _sc(Ud_p)
+    Ud_n = _sc(Ud_n)
+    Is_p = _sc(Is_p)
+    Is_n = _sc(Is_n)
+    u0 = _sf(U0)
+    absZ = abs(Z)
+    inv_w = 1.0 / w
+    inv_2w = 0.5 / w
+    # floor of the mean arm energy (guards the square root and divisions; J)
+    Emin_pos = 1e-6 * (par[LP_E_REF] if par[LP_E_REF] > 0.0 else max(abs(Elo), 1.0))
+    # with an energy reference the top constraint's vbar is the same for all six arms
+    Eb_ref = 0.5 * C * vref * vref
+    inv_wcv_ref = 1.0 / (w * C * vref) if vref > 0.0 else 0.0
+    U_z = _sc(U_z)
+    for k in range(3):
+        Ud = phase_phasor(Ud_p, Ud_n, k)
+        if U_z != 0.0:
+            Ud = Ud + U_z  # the zero-sequence voltage shifts every phase's (one mechanism)
+        Is = phase_phasor(Is_p, Is_n, k)
+        idc = _sf(I_dc[k])
+        aIs = _mag(Is)
+        aUd = _mag(Ud)  # = |Ua| of both arms
+        aIa = 0.5 * aIs  # = |Ia| of both arms
+        ZI = Z * idc
+        # rating: what the grid and DC currents leave in the worst arm (aligned phasors)
+        rr = Irms * Irms - idc * idc
+        best = (math.sqrt(rr) if rr > 0.0 else 0.0) - 0.5 * aIs
+        code = BIND_RATING
+        ip = (Ipk - abs(idc)) / _SQ2 - 0.5 * aIs
+        if ip < best:
+            best = ip
+        hv_min = CLIP
+        he_min = CLIP
+        i_cap = best  # the rating bound caps |I| in the (small) quadratic terms below
+        if i_cap < 0.0:
+            i_cap = 0.0
+        for arm in range(2):
+            s = 1.0 if arm == 0 else -1.0
+            Ebar = _sf(E_arm[k + 3 * arm])
+            if Ebar < Emin_pos:
+                Ebar = Emin_pos
+            # top headroom at the energy reference (see headroom_params, E_ref)
+            if vref > 0.0:
+                vbar = vref
+                Eb_top = Eb_ref
+                inv_wcv = inv_wcv_ref
+            else:
+                vbar = math.sqrt(2.0 * Ebar / C)
+                Eb_top = 0.5 * C * vbar * vbar
+                inv_wcv = 1.0 / (w * C * vbar)
+            Uh = 0.5 * Udc - s * u0
+            Ua = s * Ud  # AC arm voltage phasor is -(s U_d + Z I)
+            Ia = 0.5 * s * Is  # AC arm current phasor is s I_s/2 + I
+            # power phasors (u = Uh - sqrt2 Re(...), i = I_dc + sqrt2 Re(...)):
+            # 50 Hz P1 = Uh (Ia + I) - (Ua + Z I) I_dc, 100 Hz |P2| = |(Ua + Z I)(Ia + I)|
+            P1 = Uh * Ia - Ua * idc
+            UZ = Uh - ZI
+            kP1 = _mag(UZ)
+            aP2 = aUd * aIa
+            kP2 = aUd + absZ * aIa + absZ * i_cap
+            # energy swing amplitude S(I) <= S0 + dS |I|
+            S0 = _SQ2 * _mag(P1) * inv_w + aP2 * inv_2w
+            dS = _SQ2 * kP1 * inv_w + kP2 * inv_2w
+            # top: v(t) - u(t) >= 0 with v linearised about vbar (inv_wcv = 1 / (w C vbar)) ...
+            # X0 = P1 / (j wcv) + Ua, K = (Uh - Z I_dc) / (j wcv) + Z (x / j = -j x)
+            X0 = complex(P1.imag * inv_wcv + Ua.real, Ua.imag - P1.real * inv_wcv)
+            K = complex(UZ.imag * inv_wcv + Z.real, Z.imag - UZ.real * inv_wcv)
+            h_top = vbar - Uh - _SQ2 * _mag(X0) - 0.5 * aP2 * inv_wcv - mv
+            d_top = _SQ2 * _mag(K) + 0.5 * kP2 * inv_wcv
+            # ... minus the largest error of the linearisation over the swing, at its bottom:
+            # delta(S) = vbar - S/(C vbar) - sqrt(vbar^2 - 2S/C) (convex in S, so below the
+            # chord between I = 0 and the linear bound I_lin)
+            dl0 = _lin_err(vbar, C, S0, Eb_top)
+            i_lin = h_top / d_top if d_top > 0.0 else 0.0
+            if i_lin > i_cap:
+                i_lin = i_cap  # the chord only needs to cover the currents that can be allowed
+            if i_lin > 0.0:
+                dl1 = _lin_err(vbar, C, S0 + dS * i_lin, Eb_top)
+                h_top = h_top - dl0
+                d_top = d_top + (dl1 - dl0) / i_lin
+            else:
+                h_top = h_top - dl0
+            # bottom: arm reference against zero
+            h_bot = Uh - _SQ2 * aUd - mv
+            d_bot = _SQ2 * absZ
+            # energy: swing inside [E_lo, E_hi]
+            h_lo = Ebar - Elo - S0
+            h_hi = Ehi - Ebar - S0
+            d_e = dS
+            hv = min(h_top, h_bot)
+            if hv < hv_min:
+                hv_min = hv
+            he = min(h_lo, h_hi)
+            if he < he_min:
+                he_min = he
+            for c in range(4):
+                if c == 0:
+                    h, d, cc = h_top, d_top, BIND_VOLT_TOP
+                elif c == 1:
+                    h, d, cc = h_bot, d_bot, BIND_VOLT_BOT
+                elif c == 2:
+                    h, d, cc = h_lo, d_e, BIND_ENERGY_LO
+                else:
+                    h, d, cc = h_hi, d_e, BIND_ENERGY_HI
+                if d > 0.0:
+                    lim = h / d
+                else:
+                    lim = CLIP if h >= 0.0 else 0.0
+                lim = _fin(lim, 0.0)
+                if lim < best:
+                    best = lim
+                    code = cc
+        if not best > 0.0:
+            best = 0.0
+        if best > CLIP:
+            best = CLIP
+        out[k] = best
+        out[3 + k] = float(code)
+        out[6 + k] = _fin(hv_min, 0.0)
+        out[9 + k] = _fin(he_min, 0.0)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

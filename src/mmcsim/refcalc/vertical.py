@@ -118,9 +118,6 @@ TINY = 1e-150
 #: (:func:`_mag`; the one place this range is defined).
 SQ_SAFE_LO = 1e-150
 SQ_SAFE_HI = 1e150
-# power-of-two scales of :func:`_mag` outside that range (2^600 ~ 4e180)
-_SCALE_UP = 2.0 ** 600
-_SCALE_DOWN = 2.0 ** -600
 #: Number of entries of the kernel's output vector.
 OUT_SIZE = 8
 
@@ -149,25 +146,17 @@ def _sc(z):
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)
 def _mag(z):
-    """|z| as sqrt(re^2 + im^2), scaled by a power of two where the squares would not fit.
+    """|z| as sqrt(re^2 + im^2) where that cannot overflow or underflow, hypot otherwise.
 
-    Inside ``SQ_SAFE_LO .. SQ_SAFE_HI`` the scale is 1 and the result is exactly
-    ``sqrt(x*x + y*y)``; outside, both parts are scaled by 2^-600 or 2^600 first and the root
-    scaled back (exact: powers of two). Within 1 ulp of ``abs(z)`` for finite ``z``, several
-    times faster than hypot, and without a branch, so that a loop over the lanes of a batch
-    (:mod:`mmcsim.sim.batch_kernel`) compiles to vector instructions. The one
-    underflow-safe magnitude of the reference library.
+    Within 1 ulp of ``abs(z)`` and several times faster (no scaling in the common range
+    ``SQ_SAFE_LO .. SQ_SAFE_HI``). The one underflow-safe magnitude of the reference library.
     """
     x = abs(z.real)
     y = abs(z.imag)
     m = x if x > y else y
-    inside = SQ_SAFE_LO < m < SQ_SAFE_HI
-    big = m >= SQ_SAFE_HI
-    s = 1.0 if inside else (_SCALE_DOWN if big else _SCALE_UP)
-    back = 1.0 if inside else (_SCALE_UP if big else _SCALE_DOWN)
-    xs = x * s
-    ys = y * s
-    return math.sqrt(xs * xs + ys * ys) * back
+    if SQ_SAFE_LO < m < SQ_SAFE_HI:
+        return math.sqrt(x * x + y * y)
+    return abs(z)
 
 
 @njit(cache=True, error_model="numpy", inline="always", _nrt=False)

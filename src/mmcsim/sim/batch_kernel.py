@@ -10,11 +10,7 @@ into vector instructions (8 doubles per AVX-512 register; the row offsets are mu
 compile-time constant :data:`LANES`, so the compiler can prove that rows do not overlap). The
 controller, the measurement and the recorded rows run lane by lane with the scalar kernels of
 the single loop, on the lane's own plant record, which is brought up to date from ``X`` before
-each of them. The controller's largest block, the limits of the AC additive current
-(:func:`mmcsim.refcalc.limiter.ac_headroom`; per phase
-:func:`~mmcsim.refcalc.limiter.phase_headroom`, the same code), runs for all lanes at once on
-rows of ``X``, between the front and the back of their controllers
-(:func:`mmcsim.control.interface.control_front`, ``control_back``).
+each of them.
 
 Every operation of a lane is the operation of its single run, in the same order, on the same
 values (no reassociation, no contraction into fused multiply-adds), so each run gives the
@@ -31,16 +27,12 @@ import numpy as np
 from numba import njit
 
 from mmcsim._jitcache import invalidate_stale
-from mmcsim.control.controller import _current_limits, _limit_inputs
-from mmcsim.control.interface import control_back, control_front
 from mmcsim.faults.schedule import grid_segment_to_cache
-from mmcsim.refcalc.limiter import arm_mean_energies, headroom_constants, phase_headroom
 from mmcsim.sim.kernel import (
     BOUND_VIOLATED,
     COMPLETED,
-    _hold,
-    _measure,
     _record,
+    _sample_and_control,
     end_chunk,
     step_rotation,
 )
@@ -78,13 +70,7 @@ R_VAB = 128    # capacitor-sum bound (v_abort)
 R_OK = 129     # 1.0 while the lane's state is within its bounds
 R_SEG = 130    # lanes 0 and 1: the time segment every live lane's cached grid segment holds
 R_MINV = 131   # rows 0-5, columns 0-8 of the network inverse (54)
-R_HC = 185     # the limiter's constants (refcalc.limiter.headroom_constants; Z as Re, Im) (17)
-R_HI = 202     # its inputs: U_diff+, U_diff-, I_s+, I_s- (Re, Im), I_dc (3), U0, E_bar (6),
-#                U_z (Re, Im) (20)
-R_HO = 222     # its output (refcalc.limiter.ac_headroom's out[0:12]) (12)
-R_HON = 234    # 1.0: the lane's limits are computed at this sample
-R_MID = 235    # the controller's signals between front and back (controller_front's mid) (26)
-ROWS = R_MID + 26
+ROWS = R_MINV + 54
 
 
 @njit(cache=True, inline="always", _nrt=False, error_model="numpy")
@@ -298,119 +284,11 @@ def _integrate(X, scheds, lss, t, dt, c1, s1, c2, s2, live):
     _plant_step(X, dt)
 
 
-@njit(cache=True, _nrt=False, error_model="numpy")
-def _load_limits(X, k, ctrl):
-    """Lane ``k``'s limiter constants (:func:`~mmcsim.refcalc.limiter.headroom_constants`).
-
-    Every value is written, also for a lane whose controller has no limiter (the open loop:
-    its constants are not finite and never used).
-    """
-    cst = headroom_constants(ctrl.par[0].lim_par)
-    X[_x(R_HC, k)] = cst[0]
-    X[_x(R_HC + 1, k)] = cst[1]
-    X[_x(R_HC + 2, k)] = cst[2]
-    _put_z(X, R_HC + 3, k, cst[3])
-    X[_x(R_HC + 5, k)] = cst[4]
-    X[_x(R_HC + 6, k)] = cst[5]
-    X[_x(R_HC + 7, k)] = cst[6]
-    X[_x(R_HC + 8, k)] = cst[7]
-    X[_x(R_HC + 9, k)] = cst[8]
-    X[_x(R_HC + 10, k)] = cst[9]
-    X[_x(R_HC + 11, k)] = cst[10]
-    X[_x(R_HC + 12, k)] = cst[11]
-    X[_x(R_HC + 13, k)] = cst[12]
-    X[_x(R_HC + 14, k)] = cst[13]
-    X[_x(R_HC + 15, k)] = cst[14]
-    X[_x(R_HC + 16, k)] = cst[15]
-
-
-@njit(cache=True, inline="always", _nrt=False, error_model="numpy")
-def _cz(X, r, k):
-    return complex(X[_x(r, k)], X[_x(r + 1, k)])
-
-
-@njit(cache=True, inline="always", _nrt=False, error_model="numpy")
-def _put_z(X, r, k, z):
-    X[_x(r, k)] = z.real
-    X[_x(r + 1, k)] = z.imag
-
-
-@njit(cache=True, inline="always", _nrt=False, error_model="numpy")
-def _lane_constants(X, k):
-    c = R_HC
-    return (X[_x(c, k)], X[_x(c + 1, k)], X[_x(c + 2, k)], _cz(X, c + 3, k), X[_x(c + 5, k)],
-            X[_x(c + 6, k)], X[_x(c + 7, k)], X[_x(c + 8, k)], X[_x(c + 9, k)],
-            X[_x(c + 10, k)], X[_x(c + 11, k)], X[_x(c + 12, k)], X[_x(c + 13, k)],
-            X[_x(c + 14, k)], X[_x(c + 15, k)], X[_x(c + 16, k)])
-
-
-@njit(cache=True, inline="always", _nrt=False, error_model="numpy")
-def _lane_phase(X, k, p, cst):
-    h = R_HI
-    best, code, hv, he = phase_headroom(
-        _cz(X, h, k), _cz(X, h + 2, k), _cz(X, h + 4, k), _cz(X, h + 6, k), X[_x(h + 8 + p, k)],
-        X[_x(h + 11, k)], X[_x(h + 12 + p, k)], X[_x(h + 15 + p, k)], _cz(X, h + 18, k), p, cst)
-    X[_x(R_HO + p, k)] = best
-    X[_x(R_HO + 3 + p, k)] = float(code)
-    X[_x(R_HO + 6 + p, k)] = hv
-    X[_x(R_HO + 9 + p, k)] = he
-
-
-@njit(cache=True, _nrt=False, error_model="numpy")
-def _limits(X):
-    """:func:`mmcsim.refcalc.limiter.ac_headroom` of every lane (the same code per phase).
-
-    Lanes that do not compute their limits at this sample compute on stale rows; their
-    output is not read.
-    """
-    for k in range(LANES):
-        cst = _lane_constants(X, k)
-        _lane_phase(X, k, 0, cst)
-        _lane_phase(X, k, 1, cst)
-        _lane_phase(X, k, 2, cst)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _store_mid(X, k, mid):
-    """``mid`` into rows ``R_MID`` (the order of :func:`_load_mid`)."""
-    m = R_MID
-    X[_x(m, k)] = 1.0 if mid[0] else 0.0
-    _put_z(X, m + 1, k, mid[1])
-    _put_z(X, m + 3, k, mid[2])
-    X[_x(m + 5, k)] = mid[3]
-    _put_z(X, m + 6, k, mid[4])
-    _put_z(X, m + 8, k, mid[5])
-    _put_z(X, m + 10, k, mid[6])
-    _put_z(X, m + 12, k, mid[7])
-    _put_z(X, m + 14, k, mid[8])
-    _put_z(X, m + 16, k, mid[9])
-    _put_z(X, m + 18, k, mid[10])
-    X[_x(m + 20, k)] = mid[11]
-    X[_x(m + 21, k)] = mid[12]
-    X[_x(m + 22, k)] = mid[13]
-    X[_x(m + 23, k)] = mid[14]
-    X[_x(m + 24, k)] = mid[15]
-    X[_x(m + 25, k)] = mid[16]
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _load_mid(X, k):
-    m = R_MID
-    return (X[_x(m, k)] == 1.0, _cz(X, m + 1, k), _cz(X, m + 3, k), X[_x(m + 5, k)],
-            _cz(X, m + 6, k), _cz(X, m + 8, k), _cz(X, m + 10, k), _cz(X, m + 12, k),
-            _cz(X, m + 14, k), _cz(X, m + 16, k), _cz(X, m + 18, k), X[_x(m + 20, k)],
-            X[_x(m + 21, k)], X[_x(m + 22, k)], X[_x(m + 23, k)], X[_x(m + 24, k)],
-            X[_x(m + 25, k)])
-
-
 @njit(cache=True, _nrt=False)
-def _sample_front(X, k, ls, plant, ctrl, t):
-    """Lane ``k``'s controller sample up to its limits.
+def _sample_lane(X, k, ls, plant, ctrl, t, delay):
+    """Lane ``k``'s controller sample, and its held references into ``X``.
 
-    The measurement on the lane's plant record, the controller's front
-    (:func:`~mmcsim.control.interface.control_front`), its ``mid`` into
-    ``X``; at an outer-rate sample with the headroom limiter, the limiter's inputs into ``X``
-    (returns True), with the fixed limit the limits themselves.
+    :func:`mmcsim.sim.kernel._sample_and_control` on the lane's plant record.
 
     Compiled apart with the single loop's error model: a division by zero raises, as it does
     there (the vector code of the batch uses numpy's, which differs only where a divisor is 0).
@@ -418,47 +296,7 @@ def _sample_front(X, k, ls, plant, ctrl, t):
     _to_plant(X, k, plant.st[0])
     for p in range(3):
         ls.ug0[p] = X[_x(R_G0 + p, k)]
-    _measure(ls, plant, t, ls.ug0)
-    mid = control_front(ctrl, ls.meas, t, ls.out)
-    _store_mid(X, k, mid)
-    vector = False
-    if mid[0]:
-        cs = ctrl.st[0]
-        if ctrl.par[0].refcalc.headroom == 1:
-            Ud_p, Ud_n, Is_p, Is_n, I_dc, U0, Et_f, Eab_f, Eac_f, E_ul_f, U_z = _limit_inputs(
-                cs, ls.out, mid)
-            E = cs.refcalc.E_bar
-            arm_mean_energies(Et_f, Eab_f, Eac_f, E_ul_f, E)
-            _put_z(X, R_HI, k, Ud_p)
-            _put_z(X, R_HI + 2, k, Ud_n)
-            _put_z(X, R_HI + 4, k, Is_p)
-            _put_z(X, R_HI + 6, k, Is_n)
-            for p in range(3):
-                X[_x(R_HI + 8 + p, k)] = I_dc[p]
-            X[_x(R_HI + 11, k)] = U0
-            for j in range(6):
-                X[_x(R_HI + 12 + j, k)] = E[j]
-            _put_z(X, R_HI + 18, k, U_z)
-            vector = True
-        else:
-            _current_limits(cs, ctrl.par[0], ls.out, mid)
-    X[_x(R_HON, k)] = 1.0 if vector else 0.0
-    return vector
-
-
-@njit(cache=True, _nrt=False)
-def _sample_back(X, k, ls, ctrl, t, delay):
-    """The rest of lane ``k``'s sample.
-
-    Its limits from ``X``, the controller's back (:func:`~mmcsim.control.interface.control_back`),
-    the hold, the held references into ``X``.
-    """
-    if X[_x(R_HON, k)] == 1.0:
-        hd = ctrl.st[0].refcalc.head
-        for i in range(12):
-            hd[i] = X[_x(R_HO + i, k)]
-    control_back(ctrl, ls.meas, t, ls.out, _load_mid(X, k))
-    _hold(ls, delay)
+    _sample_and_control(ls, plant, ctrl, t, ls.ug0, delay)
     for j in range(6):
         X[_x(R_REF + j, k)] = ls.held.u_ref[j]
 
@@ -514,8 +352,6 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
     c2 = lss[0].rot[0]
     s2 = lss[0].rot[1]
     live = (1 << n_lanes) - 1  # bit k: lane k runs
-    for k in range(n_lanes):
-        _load_limits(X, k, ctrls[k])
     for k in range(n_lanes, LANES):
         _retire(X, k)
     X[_x(R_SEG, 0)] = math.inf  # empty: the first grid evaluation checks every lane
@@ -525,18 +361,11 @@ def run_loop_batch(cfg, plants, ctrls, scheds, recs, lss, X, n_lanes, stop):
         c0, s0, c1, s1, c2, s2 = step_rotation(n_ctrl == 0, cfg.omega * t, c2, s2, ch, sh)
         _grid(X, R_G0, scheds, lss, t, c0, s0, live)
         sampled = n_ctrl == 0
-        # 1. sample, control, hold (lane by lane, the scalar kernels; the limits of all
-        # lanes at once)
+        # 1. sample, control, hold (lane by lane, the scalar kernels)
         if sampled:
-            vector = False
             for k in range(n_lanes):
                 if (live >> k) & 1 == 1:
-                    vector |= _sample_front(X, k, lss[k], plants[k], ctrls[k], t)
-            if vector:
-                _limits(X)
-            for k in range(n_lanes):
-                if (live >> k) & 1 == 1:
-                    _sample_back(X, k, lss[k], ctrls[k], t, cfg.delay)
+                    _sample_lane(X, k, lss[k], plants[k], ctrls[k], t, cfg.delay)
         # 3. modulate (all lanes; the averaged arms have no balancing instant)
         _insert(X)
         # 4. record; a lane whose controller stopped ends here (the single loop's break)

@@ -98,15 +98,6 @@ LOOP_STATE = Record("loop state", [
 
 @njit(cache=True, inline="always", _nrt=False)
 def _sample_and_control(ls, plant, ctrl, t, ug, delay):
-    """One controller sample: measure, control, hold."""
-    _measure(ls, plant, t, ug)
-    control_step(ctrl, ls.meas, t, ls.out)
-    _hold(ls, delay)
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _measure(ls, plant, t, ug):
-    """Sample the plant into ``ls.meas`` and update the extremes seen at the samples."""
     meas = ls.meas
     plant_measure(plant, t, ug, meas)
     for j in range(6):
@@ -120,11 +111,8 @@ def _measure(ls, plant, t, ug):
             ls.v_max_hold[j] = meas.v_max[j]
         if meas.v_min[j] < ls.v_min_hold[j]:
             ls.v_min_hold[j] = meas.v_min[j]
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _hold(ls, delay):
-    """Hold the controller's output (zero-order, optionally after a one-sample delay)."""
+    control_step(ctrl, meas, t, ls.out)
+    # zero-order hold, optionally after a one-sample computation delay
     if ls.started == 0 or delay == 0:
         copy_record(ls.held, ls.out)
         copy_record(ls.pending, ls.out)
